@@ -1,0 +1,234 @@
+"""Load any MJCF creature that follows the animata convention (docs/creature.md).
+
+- exactly one top-level body (the root) with a free joint; root +x = forward, +z = up;
+- CPG-driven DOFs: every ``<motor>`` on a hinge joint, in file order, ctrlrange [-1, 1],
+  gear = peak torque (N*m);
+- sensors: every ``<site>`` whose name starts with ``sensor`` (+x = sensing axis, +z = up);
+- feet (optional): geoms whose name starts with ``foot``.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass, field
+from importlib import resources
+
+import mujoco
+import numpy as np
+
+from animata.errors import UserError
+
+BUILTIN_NAME = "salamander (built-in)"
+
+
+@dataclass
+class CreatureInfo:
+    path: str | None  # None for the built-in
+    xml: str  # the MJCF text
+    root: str  # root body name
+    bodies: list[str]  # all creature body names (root first)
+    dof_joints: list[str]  # hinge joint names driven by the CPG, actuator order
+    actuators: list[str]  # motor names, same order
+    gear: list[float]  # peak torques
+    sensors: list[str]  # sensor site names
+    feet: list[str]  # foot geom names
+    mass_kg: float
+    length_m: float  # extent along the root's x axis in the default pose
+    n_actuated_joints: int  # physical joints (points) carrying motors; salamander: 12
+    # Lowest point of the creature in its default pose, in the file's frame (m). The built-in
+    # salamander is written standing with its feet 1 mm above z = 0, so this is about 0.001.
+    bottom_z_m: float = 0.0
+    # For every driven DOF, the index (0..n_actuated_joints-1) of its physical joint.
+    dof_group: list[int] = field(default_factory=list)
+
+
+def _where(path: str | None) -> str:
+    return f"creature {path}" if path else f"creature {BUILTIN_NAME}"
+
+
+def builtin_xml() -> str:
+    """The stored built-in salamander MJCF text."""
+    return resources.files("animata.creature").joinpath("salamander.xml").read_text()
+
+
+def _spec_from(xml: str, path: str | None) -> mujoco.MjSpec:
+    spec = mujoco.MjSpec.from_string(xml)
+    if path:  # meshes/textures with relative paths resolve against the creature's folder
+        spec.modelfiledir = os.path.dirname(os.path.abspath(path)) + os.sep
+    return spec
+
+
+def _geom_half_extent(model: mujoco.MjModel, data: mujoco.MjData, g: int, d: np.ndarray) -> float:
+    """Support half-width of geom g along the world unit direction d."""
+    R = data.geom_xmat[g].reshape(3, 3)
+    dl = R.T @ d  # direction in the geom frame
+    s = model.geom_size[g]
+    t = model.geom_type[g]
+    G = mujoco.mjtGeom
+    if t == G.mjGEOM_SPHERE:
+        return float(s[0])
+    if t == G.mjGEOM_CAPSULE:
+        return float(s[0] + s[1] * abs(dl[2]))
+    if t == G.mjGEOM_CYLINDER:
+        return float(s[0] * math.sqrt(max(0.0, 1.0 - dl[2] ** 2)) + s[1] * abs(dl[2]))
+    if t == G.mjGEOM_ELLIPSOID:
+        return float(np.linalg.norm(s * dl))
+    if t == G.mjGEOM_BOX:
+        return float(np.sum(s * np.abs(dl)))
+    # meshes and others: their local bounding box
+    return float(np.sum(model.geom_aabb[g, 3:] * np.abs(dl)))
+
+
+def _extent(model, data, geoms, d: np.ndarray) -> tuple[float, float]:
+    lo, hi = math.inf, -math.inf
+    for g in geoms:
+        if model.geom_type[g] in (mujoco.mjtGeom.mjGEOM_PLANE, mujoco.mjtGeom.mjGEOM_HFIELD):
+            continue
+        c = float(data.geom_xpos[g] @ d)
+        if model.geom_type[g] not in (mujoco.mjtGeom.mjGEOM_SPHERE, mujoco.mjtGeom.mjGEOM_CAPSULE,
+                                      mujoco.mjtGeom.mjGEOM_CYLINDER,
+                                      mujoco.mjtGeom.mjGEOM_ELLIPSOID, mujoco.mjtGeom.mjGEOM_BOX):
+            c = float((data.geom_xpos[g] + data.geom_xmat[g].reshape(3, 3)
+                       @ model.geom_aabb[g, :3]) @ d)
+        h = _geom_half_extent(model, data, g, d)
+        lo, hi = min(lo, c - h), max(hi, c + h)
+    return lo, hi
+
+
+def load_creature(path: str | None = None) -> CreatureInfo:
+    """Read, compile and check a creature file (None -> the built-in salamander)."""
+    where = _where(path)
+    if path is None:
+        xml = builtin_xml()
+    else:
+        path = os.fspath(path)
+        if not os.path.isfile(path):
+            raise UserError(f"{where}: file not found")
+        try:
+            with open(path, encoding="utf-8") as fh:
+                xml = fh.read()
+        except (OSError, UnicodeDecodeError) as e:
+            raise UserError(f"{where}: cannot read the file ({e})") from None
+    try:
+        root_el = ET.fromstring(xml)
+    except ET.ParseError as e:
+        raise UserError(f"{where}: malformed XML ({e})") from None
+    if root_el.tag != "mujoco":
+        raise UserError(f"{where}: not an MJCF file (top element <{root_el.tag}>, expected <mujoco>)")
+    try:
+        spec = _spec_from(xml, path)
+        model = spec.compile()
+    except Exception as e:  # MuJoCo raises ValueError with its compiler message
+        msg = " ".join(str(e).split())
+        raise UserError(f"{where}: MuJoCo cannot compile it ({msg})") from None
+
+    def name(obj, i):
+        return mujoco.mj_id2name(model, obj, i) or ""
+
+    top = [b for b in range(1, model.nbody) if model.body_parentid[b] == 0]
+    if len(top) != 1:
+        raise UserError(f"{where}: the worldbody must hold exactly one top-level body (the root), "
+                        f"found {len(top)}")
+    root = top[0]
+    j0 = model.body_jntadr[root]
+    if model.body_jntnum[root] < 1 or model.jnt_type[j0] != mujoco.mjtJoint.mjJNT_FREE:
+        raise UserError(f"{where}: the root body '{name(mujoco.mjtObj.mjOBJ_BODY, root)}' "
+                        "has no <freejoint/>")
+
+    dof_joints, actuators, gear, dof_group = [], [], [], []
+    groups: dict[tuple, int] = {}
+    for a in range(model.nu):
+        is_motor = (model.actuator_trntype[a] == mujoco.mjtTrn.mjTRN_JOINT
+                    and model.actuator_dyntype[a] == mujoco.mjtDyn.mjDYN_NONE
+                    and model.actuator_gaintype[a] == mujoco.mjtGain.mjGAIN_FIXED
+                    and model.actuator_biastype[a] == mujoco.mjtBias.mjBIAS_NONE)
+        if not is_motor:
+            continue
+        j = int(model.actuator_trnid[a, 0])
+        if model.jnt_type[j] != mujoco.mjtJoint.mjJNT_HINGE:
+            continue
+        aname = name(mujoco.mjtObj.mjOBJ_ACTUATOR, a)
+        label = aname or f"#{a}"
+        rng = model.actuator_ctrlrange[a]
+        if not model.actuator_ctrllimited[a] or not np.allclose(rng, [-1.0, 1.0]):
+            shown = f"[{rng[0]:g}, {rng[1]:g}]" if model.actuator_ctrllimited[a] else "unlimited"
+            raise UserError(f"{where}: motor '{label}' has ctrlrange {shown}; it must be [-1, 1] "
+                            "(the gear is the peak torque)")
+        dof_joints.append(name(mujoco.mjtObj.mjOBJ_JOINT, j))
+        actuators.append(aname)
+        gear.append(float(model.actuator_gear[a, 0]))
+        key = (int(model.jnt_bodyid[j]), *np.round(model.jnt_pos[j], 6).tolist())
+        dof_group.append(groups.setdefault(key, len(groups)))
+    if not dof_joints:
+        raise UserError(f"{where}: no <motor> actuator on a hinge joint (nothing for the CPG to drive)")
+
+    sensors = [n for s in range(model.nsite)
+               if (n := name(mujoco.mjtObj.mjOBJ_SITE, s)).startswith("sensor")]
+    if not sensors:
+        raise UserError(f"{where}: no <site> whose name starts with 'sensor'")
+    feet = [n for g in range(model.ngeom) if (n := name(mujoco.mjtObj.mjOBJ_GEOM, g)).startswith("foot")]
+
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    geoms = [g for g in range(model.ngeom) if model.geom_bodyid[g] != 0]
+    xaxis = data.xmat[root].reshape(3, 3)[:, 0].copy()
+    lo, hi = _extent(model, data, geoms, xaxis)
+    zlo, _ = _extent(model, data, geoms, np.array([0.0, 0.0, 1.0]))
+
+    return CreatureInfo(
+        path=path,
+        xml=xml,
+        root=name(mujoco.mjtObj.mjOBJ_BODY, root),
+        bodies=[name(mujoco.mjtObj.mjOBJ_BODY, b) for b in range(1, model.nbody)],
+        dof_joints=dof_joints,
+        actuators=actuators,
+        gear=gear,
+        sensors=sensors,
+        feet=feet,
+        mass_kg=float(model.body_subtreemass[root]),
+        length_m=float(hi - lo),
+        n_actuated_joints=len(groups),
+        bottom_z_m=float(zlo),
+        dof_group=dof_group,
+    )
+
+
+def creature_spec(info: CreatureInfo) -> mujoco.MjSpec:
+    """A fresh MjSpec of the creature (parsed again from its text; safe to edit or attach)."""
+    return _spec_from(info.xml, info.path)
+
+
+def attach_creature(world_spec: mujoco.MjSpec, info: CreatureInfo, prefix: str,
+                    pos=(0.0, 0.0, 0.0), yaw: float = 0.0) -> mujoco.MjsBody:
+    """Attach a copy of the creature to `world_spec` under a frame at `pos`, turned by `yaw`
+    (radians, about +z). Every name of the copy (bodies, joints, geoms, sites, actuators,
+    defaults) gets `prefix`, e.g. "c0/". The root keeps its pose from the file, expressed in
+    that frame (the built-in salamander stands on z = 0 of the frame). Returns the attached root.
+    """
+    child = creature_spec(info)
+    frame = world_spec.worldbody.add_frame(
+        pos=[float(v) for v in pos], quat=[math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)])
+    return frame.attach_body(child.body(info.root), prefix, "")
+
+
+def summary(info: CreatureInfo) -> dict:
+    """Counts and sizes for `animata model --json`."""
+    return {
+        "name": os.path.basename(info.path) if info.path else BUILTIN_NAME,
+        "path": info.path,
+        "root": info.root,
+        "bodies": len(info.bodies),
+        "actuators": info.n_actuated_joints,
+        "actuated_dofs": len(info.dof_joints),
+        "cpg_neurons": len(info.dof_joints),
+        "sensors": len(info.sensors),
+        "sensor_names": list(info.sensors),
+        "feet": len(info.feet),
+        "foot_names": list(info.feet),
+        "mass_kg": round(info.mass_kg, 4),
+        "length_m": round(info.length_m, 4),
+        "peak_torque_min_Nm": min(info.gear),
+        "peak_torque_max_Nm": max(info.gear),
+    }

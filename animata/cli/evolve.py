@@ -1,0 +1,73 @@
+"""`animata evolve SCENARIO`: evolve a controller, then write its animation."""
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+from animata.errors import UserError
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("evolve", help="evolve a creature in a scenario and render the best")
+    p.add_argument("scenario", help="scenario name (see 'animata scenarios') or a scenario .toml file")
+    p.add_argument("--preset", default="paper", help="paper (Tables 4-5) or quick (a few minutes)")
+    p.add_argument("--config", metavar="TOML", help="config file (sections as in a run's config.toml)")
+    p.add_argument("--population", type=int)
+    p.add_argument("--generations", type=int)
+    p.add_argument("--steps", type=int, help="control steps per episode (1/60 s each)")
+    p.add_argument("--seed", type=int)
+    p.add_argument("--workers", type=int, help="physics threads (default: all cores)")
+    p.add_argument("--creature", metavar="PATH", help="MJCF creature file (default: built-in salamander)")
+    p.add_argument("--optimizer", choices=["ga", "cmaes"])
+    p.add_argument("--engine", choices=["local", "ray"])
+    p.add_argument("--address", help="Ray cluster address (with --engine ray)")
+    p.add_argument("--out", metavar="DIR", help="run directory (default: runs/SCENARIO)")
+    p.add_argument("--resume", action="store_true", help="continue the run in --out from its checkpoint")
+    p.add_argument("--force", action="store_true", help="overwrite a run already in --out")
+    p.add_argument("--no-render", action="store_true", help="skip the video/viewer/glTF/plots at the end")
+    p.add_argument("--no-progress", action="store_true")
+    p.set_defaults(func=run)
+
+
+def overrides_from(args) -> dict:
+    o: dict = {"run": {"scenario": args.scenario}}
+    for key, section, name in (("population", "ga", "population"), ("generations", "run", "generations"),
+                               ("steps", "episode", "steps"), ("seed", "run", "seed"),
+                               ("workers", "run", "workers"), ("optimizer", "run", "optimizer"),
+                               ("engine", "run", "engine")):
+        v = getattr(args, key)
+        if v is not None:
+            o.setdefault(section, {})[name] = v
+    if args.creature:
+        o["run"]["creature"] = str(Path(args.creature).resolve())
+    return o
+
+
+def run(args) -> int:
+    from animata import config
+    from animata.world import scenario as scenario_mod
+    if args.resume and args.force:
+        raise UserError("--resume and --force contradict each other; choose one")
+    scenario_mod.load(args.scenario)  # unknown scenario: refuse before anything is written
+    cfg = config.build(args.preset, args.config, overrides_from(args))
+    if cfg.run.engine == "ray" and args.address:
+        import os
+        os.environ["ANIMATA_RAY_ADDRESS"] = args.address
+    if args.creature:
+        from animata.creature.loader import load_creature
+        load_creature(cfg.run.creature)  # malformed creature: refuse before anything is written
+    out = Path(args.out or f"runs/{Path(args.scenario).stem}")
+    from animata.run import evolve
+    res = evolve(cfg, out, resume=args.resume, force=args.force, progress=not args.no_progress,
+                 log=lambda s: print(s, file=sys.stderr))
+    print(f"best fitness {res.best_fitness:.6g} after {res.generations} generations -> {out}")
+    if res.interrupted:
+        return 130
+    if not args.no_render:
+        try:
+            from animata.cli.render import render_run
+        except ImportError:
+            print("rendering is not available in this installation", file=sys.stderr)
+            return 0
+        render_run(out, pattern=0, force=True)
+    return 0

@@ -1,0 +1,195 @@
+"""Run configuration: typed sections, presets, TOML in and out, validation with one-line errors.
+
+A resolved config is written to every run directory as config.toml; `animata evolve --config FILE`
+reads the same format. Unknown keys and out-of-range values are refused (UserError).
+"""
+from __future__ import annotations
+
+import dataclasses
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import tomli_w
+
+from animata.errors import UserError
+
+
+@dataclass
+class RunSection:
+    scenario: str = "ground"
+    seed: int = 0
+    generations: int = 100
+    optimizer: str = "ga"  # ga | cmaes
+    workers: int = 0  # physics threads; 0 = all cores
+    engine: str = "local"  # local | ray
+    creature: str = ""  # path to an MJCF creature; "" = built-in salamander
+
+
+@dataclass
+class GASection:
+    population: int = 200  # Table 4
+    mutation_rate: float = 0.05  # Table 4, P_M: per-gene probability of replacement by U[-1, 1]
+    crossover_rate: float = 0.1  # Table 4, P_C: per-pair probability of the output-neuron swap
+    elite: int = 2  # best individuals copied unchanged (paper silent; see docs/paper.md)
+    tournament: int = 3  # tournament size for parent selection (paper silent)
+    init_range: float = 1.0  # initial genes ~ U[-init_range, init_range]
+
+
+@dataclass
+class CMAESSection:
+    sigma0: float = 0.3
+    diagonal: str = "auto"  # auto | true | false
+
+
+@dataclass
+class EpisodeSection:
+    steps: int = 3000  # Table 5: 3000 steps = 50 s
+    control_hz: float = 60.0  # Table 5: time resolution 1/60 s
+    substeps: int = 0  # physics steps per control period; 0 = the creature module's tested default
+    integrator: str = ""  # "" = tested default (implicitfast)
+
+
+@dataclass
+class ANNSection:
+    hidden: int = 8  # hidden sigmoid neurons; 0 = inputs connect straight to the outputs
+    temperature: float = 1.0  # T of eq. (5)
+
+
+@dataclass
+class CPGSection:
+    a: float = 1.070772  # Table 3 synaptic weight a_ij
+    tr: float = 1.181958  # Table 3 rise time constant T_r
+    ta: float = 0.153337  # Table 3 adaptation time lag T_a
+    inhibitors: int = 10  # in-degree of the antagonist ring (see docs/paper.md, eq. 6)
+    g_max: float = 1.0  # ANN output v in (0,1) -> g_i = g_max * v
+    b_min: float = 12.0  # ANN output v -> b_i = b_min + (b_max - b_min) * v  (0.5 .. 1.9 Hz)
+    b_max: float = 40.0
+    output_scale: float = 0.03  # torque = gear * tanh((y - z) / output_scale)
+    dt_substeps: int = 4  # Euler substeps of the CPG per control period
+
+
+@dataclass
+class SensorSection:
+    omega_max: float = 10.0  # rad/s, normalises omega_A (Table 2); larger values are clipped
+    pressure_threshold: float = 0.0  # Pa of gauge pressure above which S_P = 1 (eq. 3)
+
+
+@dataclass
+class Config:
+    run: RunSection = field(default_factory=RunSection)
+    ga: GASection = field(default_factory=GASection)
+    cmaes: CMAESSection = field(default_factory=CMAESSection)
+    episode: EpisodeSection = field(default_factory=EpisodeSection)
+    ann: ANNSection = field(default_factory=ANNSection)
+    cpg: CPGSection = field(default_factory=CPGSection)
+    sensors: SensorSection = field(default_factory=SensorSection)
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+    def to_toml(self) -> str:
+        return tomli_w.dumps(self.to_dict())
+
+
+PRESETS: dict[str, dict] = {
+    # Tables 4-5 exactly: population 200, P_M 0.05, P_C 0.1, 1/60 s, 3000 steps.
+    # The paper does not give the number of generations; 100 is our choice (docs/paper.md).
+    "paper": {},
+    # Reduced so that a 2-core machine shows locomotion in a few minutes (docs/paper.md).
+    "quick": {
+        "run": {"generations": 30},
+        "ga": {"population": 48},
+        "episode": {"steps": 600},
+    },
+}
+
+
+def _check_section(name: str, obj: Any, values: dict, source: str) -> None:
+    known = {f.name: f for f in dataclasses.fields(obj)}
+    for key, val in values.items():
+        if key not in known:
+            raise UserError(f"{source}: unknown config key '{name}.{key}' (known: {', '.join(known)})")
+        cur = getattr(obj, key)
+        if isinstance(cur, bool) or isinstance(val, bool):
+            ok = isinstance(val, type(cur))
+        elif isinstance(cur, float):
+            ok = isinstance(val, (int, float))
+            val = float(val) if ok else val
+        else:
+            ok = isinstance(val, type(cur))
+        if not ok:
+            raise UserError(f"{source}: '{name}.{key}' must be {type(cur).__name__}, got {val!r}")
+        setattr(obj, key, val)
+
+
+def apply(cfg: Config, values: dict, source: str = "config") -> Config:
+    for section, vals in values.items():
+        if not hasattr(cfg, section) or section.startswith("_") or section in ("to_dict", "to_toml"):
+            raise UserError(f"{source}: unknown config section '{section}'")
+        if not isinstance(vals, dict):
+            raise UserError(f"{source}: '{section}' must be a table")
+        _check_section(section, getattr(cfg, section), vals, source)
+    return cfg
+
+
+def validate(cfg: Config) -> Config:
+    """Refuse values outside their meaningful range, with the key in the message."""
+    def need(cond: bool, msg: str) -> None:
+        if not cond:
+            raise UserError(f"bad config value: {msg}")
+    need(cfg.ga.population >= 2, f"ga.population must be >= 2, got {cfg.ga.population}")
+    need(0.0 <= cfg.ga.mutation_rate <= 1.0, f"ga.mutation_rate (P_M) must be in [0, 1], got {cfg.ga.mutation_rate}")
+    need(0.0 <= cfg.ga.crossover_rate <= 1.0, f"ga.crossover_rate (P_C) must be in [0, 1], got {cfg.ga.crossover_rate}")
+    need(0 <= cfg.ga.elite < cfg.ga.population, f"ga.elite must be in [0, population), got {cfg.ga.elite}")
+    need(cfg.ga.tournament >= 1, f"ga.tournament must be >= 1, got {cfg.ga.tournament}")
+    need(cfg.ga.init_range > 0, f"ga.init_range must be > 0, got {cfg.ga.init_range}")
+    need(cfg.run.generations >= 1, f"run.generations must be >= 1, got {cfg.run.generations}")
+    need(cfg.run.workers >= 0, f"run.workers must be >= 0, got {cfg.run.workers}")
+    need(cfg.run.optimizer in ("ga", "cmaes"), f"run.optimizer must be 'ga' or 'cmaes', got {cfg.run.optimizer!r}")
+    need(cfg.run.engine in ("local", "ray"), f"run.engine must be 'local' or 'ray', got {cfg.run.engine!r}")
+    need(cfg.episode.steps >= 1, f"episode.steps must be positive, got {cfg.episode.steps}")
+    need(cfg.episode.control_hz > 0, f"episode.control_hz must be positive, got {cfg.episode.control_hz}")
+    need(cfg.episode.substeps >= 0, f"episode.substeps must be >= 0, got {cfg.episode.substeps}")
+    need(cfg.episode.integrator in ("", "implicitfast", "implicit", "euler", "rk4"),
+         f"episode.integrator must be implicitfast, implicit, euler or rk4, got {cfg.episode.integrator!r}")
+    need(cfg.ann.hidden >= 0, f"ann.hidden must be >= 0, got {cfg.ann.hidden}")
+    need(cfg.ann.temperature > 0, f"ann.temperature must be > 0, got {cfg.ann.temperature}")
+    need(cfg.cpg.tr > 0 and cfg.cpg.ta > 0, "cpg.tr and cpg.ta must be > 0")
+    need(cfg.cpg.inhibitors >= 0 and cfg.cpg.inhibitors % 2 == 0, f"cpg.inhibitors must be even and >= 0, got {cfg.cpg.inhibitors}")
+    need(cfg.cpg.b_max >= cfg.cpg.b_min >= 0, "cpg.b_min must be in [0, b_max]")
+    need(cfg.cpg.g_max > 0 and cfg.cpg.output_scale > 0, "cpg.g_max and cpg.output_scale must be > 0")
+    need(cfg.cpg.dt_substeps >= 1, f"cpg.dt_substeps must be >= 1, got {cfg.cpg.dt_substeps}")
+    need(cfg.sensors.omega_max > 0, f"sensors.omega_max must be > 0, got {cfg.sensors.omega_max}")
+    need(cfg.cmaes.sigma0 > 0, f"cmaes.sigma0 must be > 0, got {cfg.cmaes.sigma0}")
+    need(cfg.cmaes.diagonal in ("auto", "true", "false"), "cmaes.diagonal must be auto, true or false")
+    return cfg
+
+
+def read_toml(path: str | Path) -> dict:
+    p = Path(path)
+    try:
+        text = p.read_text()
+    except OSError as e:
+        raise UserError(f"cannot read {p}: {e.strerror}") from None
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        raise UserError(f"malformed TOML in {p}: {e}") from None
+
+
+def build(preset: str = "paper", file: str | Path | None = None, overrides: dict | None = None) -> Config:
+    """Preset, then the config file, then command-line overrides; validated."""
+    if preset not in PRESETS:
+        raise UserError(f"unknown preset '{preset}' (known: {', '.join(PRESETS)})")
+    cfg = apply(Config(), PRESETS[preset], f"preset {preset}")
+    if file is not None:
+        apply(cfg, read_toml(file), str(file))
+    if overrides:
+        apply(cfg, overrides, "command line")
+    return validate(cfg)
+
+
+def from_dict(values: dict, source: str) -> Config:
+    return validate(apply(Config(), values, source))

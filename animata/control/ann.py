@@ -1,0 +1,28 @@
+"""The ANN of eq. (4)-(5): sigmoid neurons with temperature T, one weight set per row.
+
+Weights are per row (each row is one creature of one simulation), so the forward pass is a
+stacked matrix-vector product. Each row is computed on its own, so a row's result does not
+depend on how many rows are evaluated together (the basis of thread- and engine-independence).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+
+def sigmoid(u: np.ndarray, temperature: float) -> np.ndarray:
+    """Eq. (5): v = 1 / (exp(-u / T) + 1)."""
+    return 1.0 / (np.exp(-u / temperature) + 1.0)
+
+
+def layer(weights: np.ndarray, inputs: np.ndarray, temperature: float) -> np.ndarray:
+    """Eq. (4)-(5) for one layer. weights (rows, n_out, n_in + 1) with the bias last; inputs (rows, n_in)."""
+    w = weights[:, :, :-1]
+    u = np.matmul(w, inputs[:, :, None])[:, :, 0] + weights[:, :, -1]
+    return sigmoid(u, temperature)
+
+
+def forward(layers: list[np.ndarray], inputs: np.ndarray, temperature: float) -> np.ndarray:
+    v = inputs
+    for w in layers:
+        v = layer(w, v, temperature)
+    return v

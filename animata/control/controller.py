@@ -1,0 +1,53 @@
+"""Genome <-> controller: the chromosome is the list of ANN synaptic weights (section 3).
+
+Layout: the layers' weight matrices (n_out, n_in + 1), bias last, flattened row by row and
+concatenated. A row is one neuron's incoming synapses, so the crossover of section 3 (swap the
+synapses of one output neuron) is a swap of one contiguous slice.
+ANN inputs (Table 2): for each sensor S_L, S_I, S_P; then for each DOF cos(theta_A), omega_A/omega_max.
+ANN outputs: g_i for each DOF, then b_i for each DOF (the CPG parameters of eq. 6).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Layout:
+    n_sensors: int
+    n_dof: int
+    hidden: int
+
+    @property
+    def n_inputs(self) -> int:
+        return 3 * self.n_sensors + 2 * self.n_dof
+
+    @property
+    def n_outputs(self) -> int:
+        return 2 * self.n_dof
+
+    @property
+    def shapes(self) -> list[tuple[int, int]]:
+        if self.hidden:
+            return [(self.hidden, self.n_inputs + 1), (self.n_outputs, self.hidden + 1)]
+        return [(self.n_outputs, self.n_inputs + 1)]
+
+    @property
+    def n_genes(self) -> int:
+        return sum(r * c for r, c in self.shapes)
+
+    def unpack(self, genomes: np.ndarray) -> list[np.ndarray]:
+        """(m, n_genes) -> per-layer weights (m, n_out, n_in + 1), views where possible."""
+        out, o = [], 0
+        for r, c in self.shapes:
+            out.append(genomes[:, o:o + r * c].reshape(len(genomes), r, c))
+            o += r * c
+        return out
+
+    def output_neuron_slices(self) -> np.ndarray:
+        """(n_outputs, 2) gene index ranges [start, stop) of each output neuron's incoming synapses."""
+        r, c = self.shapes[-1]
+        start = self.n_genes - r * c
+        s = start + c * np.arange(r)
+        return np.stack([s, s + c], axis=1)

@@ -1,0 +1,71 @@
+"""The Matsuoka CPG of eq. (6)-(8) with the Table 3 constants, one neuron per actuated DOF.
+
+Topology (docs/paper.md, "CPG topology"): the DOF neurons sit on a ring in creature order; neuron i
+is inhibited, with the printed weight a_ij = 1.070772, by the `inhibitors` nearest neurons of odd
+ring distance (distance 1, 3, 5, ...). That graph is bipartite (even vs odd neurons, two
+antagonist groups) and each neuron has in-degree k, so the antiphase mode has eigenvalue -k*a.
+Matsuoka's condition 1 + T_r/T_a < k*a < 1 + b then holds with the printed T_r, T_a for k >= 9
+and b > k*a - 1: with k = 10 the network oscillates for b from about 10.7 upward (0.2-2 Hz),
+and b, the ANN's "frequency" output, sets the rate. The torque is tanh((y - z) / scale):
+y - z is exactly zero-mean over a period (T_a dz/dt = y - z), which gives torques of both signs.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+
+def inhibitor_table(n: int, k: int) -> np.ndarray:
+    """(n, k) indices of the neurons that inhibit each neuron: odd ring distances 1, 3, ..."""
+    if k == 0 or n < 2:
+        return np.zeros((n, 0), dtype=np.int64)
+    half = k // 2
+    offsets = []
+    for m in range(half):
+        d = 2 * m + 1
+        offsets += [d, -d]
+    idx = (np.arange(n)[:, None] + np.array(offsets)[None, :]) % n
+    return idx
+
+
+def inhibition_matrix(n: int, k: int, a: float) -> np.ndarray:
+    """Dense a_ij (for analysis and tests); the simulation uses inhibitor_table."""
+    A = np.zeros((n, n))
+    for i, row in enumerate(inhibitor_table(n, k)):
+        for j in row:
+            A[i, j] += a
+    return A
+
+
+class CPG:
+    """State x, z of shape (rows, n); stepped with explicit Euler substeps."""
+
+    def __init__(self, rows: int, n: int, a: float, tr: float, ta: float, inhibitors: int,
+                 dt: float, substeps: int, output_scale: float):
+        self.table = inhibitor_table(n, inhibitors)
+        self.a, self.tr, self.ta = a, tr, ta
+        self.h = dt / substeps
+        self.substeps = substeps
+        self.scale = output_scale
+        self.x = np.zeros((rows, n))
+        self.z = np.zeros((rows, n))
+
+    def reset(self, x0: np.ndarray | None = None) -> None:
+        self.x[:] = 0.0 if x0 is None else x0
+        self.z[:] = 0.0
+
+    @property
+    def y(self) -> np.ndarray:
+        """Eq. (8)."""
+        return np.maximum(self.x, 0.0)
+
+    def step(self, g: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """Advance one control period with parameters g, b (rows, n); return the torque signal in (-1, 1)."""
+        x, z, h = self.x, self.z, self.h
+        for _ in range(self.substeps):
+            y = np.maximum(x, 0.0)
+            inh = self.a * y[:, self.table].sum(axis=-1) if self.table.shape[1] else 0.0
+            dx = (-x - inh - b * z + g) / self.tr  # eq. (6)
+            dz = (y - z) / self.ta  # eq. (7)
+            x += h * dx
+            z += h * dz
+        return np.tanh((np.maximum(x, 0.0) - z) / self.scale)

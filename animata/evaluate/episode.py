@@ -1,0 +1,174 @@
+"""The closed loop, vectorised over a whole batch of simulations: sensors -> ANN -> CPG -> torques
+-> physics, with the fitness of eq. (11)-(13) accumulated on the way.
+
+One simulation = one (individual, start pattern) pair; it may hold several creatures (swarm), which
+share the individual's controller. Rows of the controller arrays are (simulation, creature) pairs.
+Physics runs in MuJoCo's C threads (mujoco.batch); everything here is numpy over all rows at once.
+Every row is computed independently, so a simulation's result is the same whatever the batch
+size, the thread count or the engine: the replay of one individual reproduces its fitness exactly.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+from mujoco import batch as mjbatch
+
+from animata.config import Config
+from animata.control import ann
+from animata.control.controller import Layout
+from animata.control.cpg import CPG
+from animata import sensors
+from animata.world.builder import World
+
+_UNSTABLE_WARNINGS = [int(mujoco.mjtWarning.mjWARN_BADQACC), int(mujoco.mjtWarning.mjWARN_BADQPOS),
+                      int(mujoco.mjtWarning.mjWARN_BADQVEL)]
+
+
+def layout_for(world: World, cfg: Config) -> Layout:
+    return Layout(world.n_sensors, world.n_dof, cfg.ann.hidden)
+
+
+@dataclass
+class EpisodeResult:
+    fitness: np.ndarray  # (n_individuals,) eq. (13)
+    V: np.ndarray  # (n_individuals, n_patterns, n_creatures) eq. (11)
+    L: np.ndarray  # (n_individuals, n_patterns, n_creatures) eq. (12)
+    unstable: np.ndarray  # (n_individuals,) bool: diverged in any pattern
+
+
+class Simulator:
+    """A live batch of nsim simulations of one world, reused across generations."""
+
+    def __init__(self, world: World, cfg: Config, nsim: int, nthread: int = 0, persistent: bool = False):
+        self.world, self.cfg, self.nsim = world, cfg, nsim
+        self.layout = layout_for(world, cfg)
+        # persistent=True keeps a whole MjData per simulation (contacts readable): replay only.
+        self.batch = mjbatch.Batch(world.model, nsim, nthread, persistent=persistent)
+        b = self.batch
+        self.qpos, self.qvel, self.ctrl = b.bind("qpos"), b.bind("qvel"), b.bind("ctrl")
+        self.site_xpos, self.site_xmat = b.bind("site_xpos"), b.bind("site_xmat")
+        self.xpos = b.bind("xpos")
+        # Fluids: our own water (with a surface) or our own air drag, both through xfrc_applied.
+        self.water = self.air = None
+        bodies = world.creature_bodies.ravel().tolist()
+        if world.scenario.has_water:
+            from animata.world.water import Water
+            self.water = Water(world.model, world.scenario.water_surface, bodies=bodies)
+        elif world.scenario.air_density > 0:
+            from animata.world.air import Air
+            self.air = Air(world.model, bodies, density=world.scenario.air_density)
+        if self.water is not None or self.air is not None:
+            self.xfrc = b.bind("xfrc_applied")
+            self.geom_xpos, self.geom_xmat = b.bind("geom_xpos"), b.bind("geom_xmat")
+            self.cvel, self.subtree_com = b.bind("cvel"), b.bind("subtree_com")
+            self.xipos = b.bind("xipos")
+        self.rows = nsim * world.n_creatures
+        c = cfg.cpg
+        self.cpg = CPG(self.rows, world.n_dof, c.a, c.tr, c.ta, c.inhibitors, world.dt, c.dt_substeps,
+                       c.output_scale)
+        # A fixed asymmetric start breaks the symmetry between the two antagonist groups.
+        self.cpg_x0 = np.where(np.arange(world.n_dof) % 2 == 0, 0.1, 0.0)
+
+    # -- pieces of one control period, each over all rows ------------------------------------
+    def _lights(self, static: np.ndarray) -> np.ndarray:
+        """(nsim, ncre, n_lights, 5): static lights plus the other creatures as negative lights."""
+        w = self.world
+        n = w.n_creatures
+        lights = np.broadcast_to(static[:, None], (self.nsim, n) + static.shape[1:])
+        if n == 1:
+            return lights
+        pos = self.xpos[:, w.root_body]  # (nsim, ncre, 3)
+        others = np.empty((self.nsim, n, n - 1, 5))
+        for k in range(n):  # n is the creature count, not the population: a handful
+            idx = [j for j in range(n) if j != k]
+            others[:, k, :, :3] = pos[:, idx]
+        others[..., 3] = w.scenario.perceive_brightness
+        others[..., 4] = w.scenario.perceive_radius * w.creature.length_m
+        return np.concatenate([lights, others], axis=2)
+
+    def sense(self, static_lights: np.ndarray):
+        """Sensor readings (rows, 3 * nsens) and the sensor poses used by the fitness."""
+        w = self.world
+        pos = self.site_xpos[:, w.sensor_sites]  # (nsim, ncre, nsens, 3)
+        mat = self.site_xmat[:, w.sensor_sites]  # (nsim, ncre, nsens, 9), row-major
+        axis = mat[..., [0, 3, 6]]  # site x axis in world coordinates
+        up = mat[..., [2, 5, 8]]
+        lights = self._lights(static_lights)[:, :, None]  # (nsim, ncre, 1, nl, 5)
+        s_l = sensors.light_strength(pos, axis, lights)
+        s_i = sensors.inclination(up)
+        if self.water is not None:
+            s_p = sensors.pressure_signal(self.water.pressure(pos), self.cfg.sensors.pressure_threshold)
+        else:
+            s_p = np.zeros_like(s_l)
+        reading = np.stack([s_l, s_i, s_p], axis=-1)  # (nsim, ncre, nsens, 3)
+        return reading, pos, axis
+
+    def act(self, weights: list[np.ndarray], reading: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """ANN (eq. 4-5) -> CPG parameters -> CPG (eq. 6-8) -> normalised torques (rows, ndof)."""
+        w, c = self.world, self.cfg.cpg
+        angle = self.qpos[:, w.dof_qpos].reshape(self.rows, -1)
+        omega = self.qvel[:, w.dof_qvel].reshape(self.rows, -1)
+        cos_a, om = sensors.joint_inputs(angle, omega, self.cfg.sensors.omega_max)
+        inputs = np.concatenate([reading.reshape(self.rows, -1), cos_a, om], axis=1)
+        out = ann.forward(weights, inputs, self.cfg.ann.temperature)
+        n = w.n_dof
+        g = c.g_max * out[:, :n]
+        b = c.b_min + (c.b_max - c.b_min) * out[:, n:]
+        return self.cpg.step(g, b), angle
+
+    # -- an episode ---------------------------------------------------------------------------
+    def run(self, genomes: np.ndarray, patterns: list[int], steps: int, recorder=None) -> EpisodeResult:
+        w = self.world
+        n_ind, n_pat, n_cre = len(genomes), len(patterns), w.n_creatures
+        assert n_ind * n_pat == self.nsim, "simulator size must equal individuals x patterns"
+        b = self.batch
+        b.reset(stage=mujoco.mjtStage.mjSTAGE_NONE)
+        init = np.stack([w.initial_qpos(p) for p in patterns])  # (n_pat, nq)
+        self.qpos[:] = np.tile(init, (n_ind, 1))
+        self.qvel[:] = 0.0
+        self.ctrl[:] = 0.0
+        if self.water is not None or self.air is not None:
+            self.xfrc[:] = 0.0
+        b.forward(stage=mujoco.mjtStage.mjSTAGE_VEL)
+        static = np.stack([w.lights(p) for p in patterns])  # (n_pat, nl, 5); same count per pattern
+        static = np.tile(static, (n_ind, 1, 1))
+        # Weights per row: row r = (sim s = i * n_pat + p, creature k) uses individual i.
+        row_ind = np.repeat(np.arange(n_ind), n_pat * n_cre)
+        weights = [lw[row_ind] for lw in self.layout.unpack(genomes)]
+        self.cpg.reset(np.broadcast_to(self.cpg_x0, self.cpg.x.shape))
+        V = np.zeros((self.nsim, n_cre))
+        L = np.zeros((self.nsim, n_cre))
+        unstable = np.zeros(self.nsim, dtype=bool)
+        act_idx = w.actuators
+        dt = w.dt
+        for t in range(steps):
+            reading, pos0, axis0 = self.sense(static)
+            torque, angle = self.act(weights, reading)
+            self.ctrl[:, act_idx] = torque.reshape(self.nsim, n_cre, -1)
+            if self.water is not None:
+                self.xfrc[:] = self.water.forces(self.geom_xpos, self.geom_xmat, self.xpos, self.cvel,
+                                                 self.subtree_com, xipos=self.xipos)
+            elif self.air is not None:
+                self.air.forces(self.xipos, self.cvel, self.subtree_com, self.xfrc)
+            if recorder is not None:
+                recorder.record(self, t, reading, angle)
+            try:
+                b.step(nstep=w.substeps, stage=mujoco.mjtStage.mjSTAGE_VEL)
+            except mjbatch.SimulationError as e:
+                unstable[e.ids] = True
+            pos1 = self.site_xpos[:, w.sensor_sites]
+            vel = (pos1 - pos0) / dt
+            V += np.einsum("sckd,sckd->sc", vel, axis0)  # eq. (11): propulsive component, summed over sensors
+            L += reading[..., 0].sum(axis=-1)  # eq. (12)
+        unstable |= (b.warning[:, _UNSTABLE_WARNINGS, 0] > 0).any(axis=1)
+        unstable |= ~np.isfinite(self.qpos).all(axis=1)
+        if recorder is not None:
+            recorder.finish(self, steps)
+        V = V.reshape(n_ind, n_pat, n_cre)
+        L = L.reshape(n_ind, n_pat, n_cre)
+        fitness = (V * L).sum(axis=(1, 2))  # eq. (13), creatures of a swarm summed as well
+        bad = unstable.reshape(n_ind, n_pat).any(axis=1)
+        fitness = np.where(bad | ~np.isfinite(fitness), -np.inf, fitness)
+        return EpisodeResult(fitness=fitness, V=V, L=L, unstable=bad)

@@ -1,0 +1,21 @@
+"""Local back end: the whole population x patterns in one mujoco.batch on all cores."""
+from __future__ import annotations
+
+import numpy as np
+
+from animata.config import Config
+from animata.evaluate.episode import EpisodeResult, Simulator
+from animata.world.builder import World
+
+
+class LocalEvaluator:
+    def __init__(self, world: World, cfg: Config, n_individuals: int):
+        self.world, self.cfg = world, cfg
+        self.patterns = list(range(len(world.scenario.patterns)))
+        self.sim = Simulator(world, cfg, n_individuals * len(self.patterns), cfg.run.workers)
+
+    def evaluate(self, genomes: np.ndarray) -> EpisodeResult:
+        return self.sim.run(genomes, self.patterns, self.cfg.episode.steps)
+
+    def close(self) -> None:
+        self.sim = None

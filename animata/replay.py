@@ -1,0 +1,126 @@
+"""Replay the best genome of a run: the same simulation the fitness saw, recorded frame by frame."""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from animata import config as config_mod
+from animata.errors import UserError
+from animata.evaluate.episode import EpisodeResult, Simulator
+from animata.trajectory import Trajectory
+from animata.world.builder import World
+
+
+class Recorder:
+    """Collects one frame per control period of simulation 0 (before each physics step)."""
+
+    def __init__(self, world: World):
+        self.world = world
+        self.frames: dict[str, list] = {k: [] for k in
+                                        ("qpos", "xpos", "xquat", "ctrl", "cpg", "angle", "sensors",
+                                         "contacts", "obstacle", "creature")}
+        m = world.model
+        self.foot_of_geom = {int(g): (k, i) for k in range(world.n_creatures)
+                             for i, g in enumerate(world.feet[k])}
+        self.ground = set(int(g) for g in world.floor_geoms)
+        self.obstacles = set(int(g) for g in world.obstacle_geoms)
+        self.owner = np.full(m.ngeom, -1)
+        for k, gs in enumerate(world.creature_geoms):
+            self.owner[gs] = k
+
+    def _sample(self, sim: Simulator, reading: np.ndarray | None, angle: np.ndarray | None) -> None:
+        w, f = self.world, self.frames
+        d = sim.batch.get_data(0)
+        f["qpos"].append(d.qpos.copy())
+        f["xpos"].append(d.xpos.copy())
+        f["xquat"].append(d.xquat.copy())
+        f["ctrl"].append(d.ctrl.copy())
+        f["cpg"].append(sim.cpg.y[: w.n_creatures].copy())
+        f["angle"].append(d.qpos[w.dof_qpos].copy())
+        f["sensors"].append(reading[0].copy() if reading is not None else f["sensors"][-1])
+        feet = np.zeros((w.n_creatures, w.feet.shape[1]))
+        obst = np.zeros(w.n_creatures)
+        crea = np.zeros(w.n_creatures)
+        for c in d.contact[: d.ncon] if d.ncon else []:
+            g1, g2 = int(c.geom1), int(c.geom2)
+            for a, b in ((g1, g2), (g2, g1)):
+                if a in self.foot_of_geom and b in self.ground:
+                    k, i = self.foot_of_geom[a]
+                    feet[k, i] = 1.0
+            o1, o2 = self.owner[g1], self.owner[g2]
+            if o1 >= 0 and (g2 in self.obstacles):
+                obst[o1] += 1
+            if o2 >= 0 and (g1 in self.obstacles):
+                obst[o2] += 1
+            if o1 >= 0 and o2 >= 0 and o1 != o2:
+                crea[o1] += 1
+                crea[o2] += 1
+        f["contacts"].append(feet)
+        f["obstacle"].append(obst)
+        f["creature"].append(crea)
+
+    def record(self, sim: Simulator, t: int, reading: np.ndarray, angle: np.ndarray) -> None:
+        self._sample(sim, reading, angle)
+
+    def finish(self, sim: Simulator, steps: int) -> None:
+        self._sample(sim, None, None)  # the final state, so the animation ends where the fitness did
+
+    def trajectory(self, lights: list, meta: dict) -> Trajectory:
+        f = self.frames
+        T = len(f["qpos"])
+        return Trajectory(
+            time=np.arange(T) * self.world.dt, qpos=np.array(f["qpos"]), xpos=np.array(f["xpos"]),
+            xquat=np.array(f["xquat"]), ctrl=np.array(f["ctrl"]), cpg=np.array(f["cpg"]),
+            joint_angle=np.array(f["angle"]), sensors=np.array(f["sensors"]), contacts=np.array(f["contacts"]),
+            lights=lights, meta=meta, obstacle_contacts=np.array(f["obstacle"]),
+            creature_contacts=np.array(f["creature"]))
+
+
+def simulate_genome(world: World, cfg, genome: np.ndarray, pattern: int, steps: int | None = None,
+                    meta: dict | None = None) -> tuple[Trajectory, EpisodeResult]:
+    sim = Simulator(world, cfg, 1, 1, persistent=True)
+    rec = Recorder(world)
+    res = sim.run(np.asarray(genome, dtype=np.float64)[None], [pattern], steps or cfg.episode.steps, rec)
+    m = world.model
+    body_names = [mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_BODY, i) or "world" for i in range(m.nbody)]
+    lights = [{"pos": list(map(float, l[:3])), "brightness": float(l[3])} for l in world.lights(pattern)]
+    info = dict(meta or {})
+    info.update({"pattern": pattern, "pattern_name": world.scenario.patterns[pattern].name,
+                 "scenario": world.scenario.name, "fps": 1.0 / world.dt, "body_names": body_names,
+                 "n_creatures": world.n_creatures, "creature_length_m": world.creature.length_m,
+                 "creature_mass_kg": world.creature.mass_kg, "dof_joints": world.creature.dof_joints,
+                 "feet": world.creature.feet, "water_surface_z": world.scenario.water_surface,
+                 "pattern_fitness": float((res.V * res.L).sum()), "V": float(res.V.sum()),
+                 "L": float(res.L.sum()), "unstable": bool(res.unstable[0])})
+    return rec.trajectory(lights, info), res
+
+
+def load_run(run_dir: Path):
+    """(cfg, best) of a run directory, or UserError if it is not one."""
+    from animata.run import is_run_dir
+    run_dir = Path(run_dir)
+    if not run_dir.is_dir() or not is_run_dir(run_dir):
+        raise UserError(f"{run_dir} is not an animata run directory (no config.toml and best.json)")
+    cfg = config_mod.from_dict(config_mod.read_toml(run_dir / "config.toml"), str(run_dir / "config.toml"))
+    try:
+        best = json.loads((run_dir / "best.json").read_text())
+        np.asarray(best["genome"], dtype=np.float64)
+    except (ValueError, KeyError, TypeError):
+        raise UserError(f"{run_dir / 'best.json'} is malformed") from None
+    return cfg, best
+
+
+def replay_run(run_dir: Path, pattern: int = 0) -> tuple[mujoco.MjModel, Trajectory]:
+    from animata.run import world_for
+    cfg, best = load_run(run_dir)
+    world = world_for(cfg, Path(run_dir))
+    n = len(world.scenario.patterns)
+    if not 0 <= pattern < n:
+        raise UserError(f"--pattern must be in [0, {n - 1}] for scenario {world.scenario.name}, got {pattern}")
+    meta = {"generation": best["generation"], "fitness": best["fitness"], "optimizer": best.get("optimizer", "ga"),
+            "run_dir": str(run_dir)}
+    traj, _ = simulate_genome(world, cfg, best["genome"], pattern, meta=meta)
+    return world.model, traj

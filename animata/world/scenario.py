@@ -1,0 +1,194 @@
+"""Scenarios are data: a TOML file per world (animata/scenarios/*.toml, or a user's own file).
+
+Fields (all documented in docs/scenarios.md):
+  name, description
+  [world]  gravity, air_density, air_viscosity, floor (bool), floor_friction, floor_size,
+           water_surface (z of the surface; absent = no water), terrain = [{shape, pos, size, euler}]
+  [creatures] count, spacing, perceive_brightness, perceive_radius
+  [[patterns]] name, start = [x, y], yaw_deg, lights = [{pos, brightness}]   (the start patterns of eq. 13)
+  [[obstacles]] shape (box | cylinder | sphere), pos, size, brightness (a negative light at its centre)
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+
+from animata.config import read_toml
+from animata.errors import UserError
+
+
+@dataclass
+class Light:
+    pos: tuple[float, float, float]
+    brightness: float
+
+
+@dataclass
+class Pattern:
+    name: str
+    start: tuple[float, float]
+    yaw_deg: float
+    lights: list[Light]
+
+
+@dataclass
+class Solid:
+    shape: str
+    pos: tuple[float, float, float]
+    size: tuple[float, ...]
+    euler_deg: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    brightness: float = 0.0  # obstacles: a light at the centre (negative = obstacle)
+
+
+@dataclass
+class Scenario:
+    name: str
+    description: str
+    gravity: float = 9.81
+    air_density: float = 1.2
+    air_viscosity: float = 1.8e-5
+    floor: bool = True
+    floor_friction: float = 1.0
+    floor_size: float = 200.0
+    water_surface: float | None = None
+    terrain: list[Solid] = field(default_factory=list)
+    n_creatures: int = 1
+    spacing: float = 1.5
+    perceive_brightness: float = -1.0
+    perceive_radius: float = 1.0  # in creature body lengths
+    patterns: list[Pattern] = field(default_factory=list)
+    obstacles: list[Solid] = field(default_factory=list)
+    source: str = ""
+
+    @property
+    def has_water(self) -> bool:
+        return self.water_surface is not None
+
+    def all_lights(self, pattern: int) -> list[Light]:
+        """Pattern lights plus the obstacles' negative lights (static lights only)."""
+        out = list(self.patterns[pattern].lights)
+        out += [Light(o.pos, o.brightness) for o in self.obstacles if o.brightness != 0.0]
+        return out
+
+
+_TOP = {"name", "description", "world", "creatures", "patterns", "obstacles"}
+_WORLD = {"gravity", "air_density", "air_viscosity", "floor", "floor_friction", "floor_size", "water_surface", "terrain"}
+_CREATURES = {"count", "spacing", "perceive_brightness", "perceive_radius"}
+_PATTERN = {"name", "start", "yaw_deg", "lights"}
+_LIGHT = {"pos", "brightness"}
+_SOLID = {"shape", "pos", "size", "euler_deg", "brightness"}
+_SIZES = {"box": 3, "cylinder": 2, "sphere": 1}
+
+
+def _keys(d: dict, allowed: set, where: str, src: str) -> None:
+    if not isinstance(d, dict):
+        raise UserError(f"{src}: '{where}' must be a table")
+    for k in d:
+        if k not in allowed:
+            raise UserError(f"{src}: unknown scenario key '{where}.{k}' (known: {', '.join(sorted(allowed))})")
+
+
+def _num(v, where: str, src: str) -> float:
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+        raise UserError(f"{src}: '{where}' must be a finite number, got {v!r}")
+    return float(v)
+
+
+def _vec(v, n: int, where: str, src: str) -> tuple:
+    if not isinstance(v, list) or len(v) != n:
+        raise UserError(f"{src}: '{where}' must be a list of {n} numbers, got {v!r}")
+    return tuple(_num(x, where, src) for x in v)
+
+
+def _brightness(v, where: str, src: str) -> float:
+    b = _num(v, where, src)
+    if not -1.0 <= b <= 1.0:
+        raise UserError(f"{src}: brightness '{where}' must be in [-1, 1], got {b}")
+    return b
+
+
+def _solid(d: dict, where: str, src: str) -> Solid:
+    _keys(d, _SOLID, where, src)
+    shape = d.get("shape", "box")
+    if shape not in _SIZES:
+        raise UserError(f"{src}: '{where}.shape' must be one of {', '.join(_SIZES)}, got {shape!r}")
+    size = _vec(d.get("size"), _SIZES[shape], f"{where}.size", src)
+    if min(size) <= 0:
+        raise UserError(f"{src}: '{where}.size' must be positive, got {list(size)}")
+    return Solid(shape, _vec(d.get("pos"), 3, f"{where}.pos", src), size,
+                 _vec(d.get("euler_deg", [0, 0, 0]), 3, f"{where}.euler_deg", src),
+                 _brightness(d.get("brightness", 0.0), f"{where}.brightness", src))
+
+
+def parse(data: dict, src: str) -> Scenario:
+    _keys(data, _TOP, "scenario", src)
+    name = data.get("name")
+    if not isinstance(name, str) or not name:
+        raise UserError(f"{src}: scenario needs a 'name'")
+    sc = Scenario(name=name, description=str(data.get("description", "")), source=src)
+    w = data.get("world", {})
+    _keys(w, _WORLD, "world", src)
+    for k in ("gravity", "air_density", "air_viscosity", "floor_friction", "floor_size"):
+        if k in w:
+            setattr(sc, k, _num(w[k], f"world.{k}", src))
+    if sc.air_density < 0 or sc.air_viscosity < 0 or sc.floor_friction < 0 or sc.floor_size <= 0:
+        raise UserError(f"{src}: world densities, viscosity and friction must be >= 0 and floor_size > 0")
+    if "floor" in w:
+        if not isinstance(w["floor"], bool):
+            raise UserError(f"{src}: 'world.floor' must be true or false")
+        sc.floor = w["floor"]
+    if "water_surface" in w:
+        sc.water_surface = _num(w["water_surface"], "world.water_surface", src)
+    sc.terrain = [_solid(t, f"world.terrain[{i}]", src) for i, t in enumerate(w.get("terrain", []))]
+    c = data.get("creatures", {})
+    _keys(c, _CREATURES, "creatures", src)
+    if "count" in c:
+        if not isinstance(c["count"], int) or isinstance(c["count"], bool) or not 1 <= c["count"] <= 64:
+            raise UserError(f"{src}: 'creatures.count' must be an integer in [1, 64], got {c['count']!r}")
+        sc.n_creatures = c["count"]
+    if "spacing" in c:
+        sc.spacing = _num(c["spacing"], "creatures.spacing", src)
+    if "perceive_brightness" in c:
+        sc.perceive_brightness = _brightness(c["perceive_brightness"], "creatures.perceive_brightness", src)
+    if "perceive_radius" in c:
+        sc.perceive_radius = _num(c["perceive_radius"], "creatures.perceive_radius", src)
+    pats = data.get("patterns")
+    if not isinstance(pats, list) or not pats:
+        raise UserError(f"{src}: scenario needs at least one [[patterns]] entry")
+    for i, p in enumerate(pats):
+        where = f"patterns[{i}]"
+        _keys(p, _PATTERN, where, src)
+        lights = []
+        for j, l in enumerate(p.get("lights", [])):
+            _keys(l, _LIGHT, f"{where}.lights[{j}]", src)
+            lights.append(Light(_vec(l.get("pos"), 3, f"{where}.lights[{j}].pos", src),
+                                _brightness(l.get("brightness", 1.0), f"{where}.lights[{j}].brightness", src)))
+        sc.patterns.append(Pattern(str(p.get("name", chr(ord("A") + i))),
+                                   _vec(p.get("start", [0, 0]), 2, f"{where}.start", src),
+                                   _num(p.get("yaw_deg", 0.0), f"{where}.yaw_deg", src), lights))
+    sc.obstacles = [_solid(o, f"obstacles[{i}]", src) for i, o in enumerate(data.get("obstacles", []))]
+    return sc
+
+
+def builtin_dir():
+    return resources.files("animata") / "scenarios"
+
+
+def builtin_names() -> list[str]:
+    return sorted(p.name[:-5] for p in builtin_dir().iterdir() if p.name.endswith(".toml"))
+
+
+def load(name_or_path: str) -> Scenario:
+    """A built-in scenario by name, or a scenario TOML file by path."""
+    if name_or_path.endswith(".toml") or "/" in name_or_path:
+        p = Path(name_or_path)
+        if not p.is_file():
+            raise UserError(f"scenario file not found: {p}")
+        return parse(read_toml(p), str(p))
+    if name_or_path not in builtin_names():
+        raise UserError(f"unknown scenario '{name_or_path}' (known: {', '.join(builtin_names())}; "
+                        "or give a path to a scenario .toml)")
+    p = builtin_dir() / f"{name_or_path}.toml"
+    return parse(read_toml(Path(str(p))), f"scenario {name_or_path}")

@@ -19,6 +19,7 @@ from animata.config import Config
 from animata.control import ann
 from animata.control.controller import Layout
 from animata.control.cpg import CPG
+from animata import fitness as fitness_mod
 from animata import sensors
 from animata.world.builder import World
 
@@ -159,16 +160,15 @@ class Simulator:
             except mjbatch.SimulationError as e:
                 unstable[e.ids] = True
             pos1 = self.site_xpos[:, w.sensor_sites]
-            vel = (pos1 - pos0) / dt
-            V += np.einsum("sckd,sckd->sc", vel, axis0)  # eq. (11): propulsive component, summed over sensors
-            L += reading[..., 0].sum(axis=-1)  # eq. (12)
+            V += fitness_mod.propulsive_velocity(pos0, pos1, axis0, dt)  # eq. (11)
+            L += fitness_mod.light_term(reading[..., 0])  # eq. (12)
         unstable |= (b.warning[:, _UNSTABLE_WARNINGS, 0] > 0).any(axis=1)
         unstable |= ~np.isfinite(self.qpos).all(axis=1)
         if recorder is not None:
             recorder.finish(self, steps)
         V = V.reshape(n_ind, n_pat, n_cre)
         L = L.reshape(n_ind, n_pat, n_cre)
-        fitness = (V * L).sum(axis=(1, 2))  # eq. (13), creatures of a swarm summed as well
+        fitness = fitness_mod.fitness(V, L)  # eq. (13)
         bad = unstable.reshape(n_ind, n_pat).any(axis=1)
         fitness = np.where(bad | ~np.isfinite(fitness), -np.inf, fitness)
         return EpisodeResult(fitness=fitness, V=V, L=L, unstable=bad)

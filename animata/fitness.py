@@ -1,0 +1,29 @@
+"""The fitness of eq. (11)-(13).
+
+V = sum over steps and sensors of the propulsive velocity component: the velocity of each sensor
+projected on its own optical axis (the direction the creature "looks" and pushes toward; Fig. 3 is
+lost, docs/paper.md). L = sum over steps and sensors of S_L. f = sum over start patterns of V_p L_p.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+
+def propulsive_velocity(pos0: np.ndarray, pos1: np.ndarray, axis0: np.ndarray, dt: float) -> np.ndarray:
+    """Per-step term of eq. (11), summed over the sensor axis (-2): sensor velocity . sensor axis.
+
+    pos0, pos1: (..., n_sensors, 3) sensor positions at the start and end of the control period;
+    axis0: (..., n_sensors, 3) optical axes at the start. Returns (...).
+    """
+    return np.einsum("...kd,...kd->...", (pos1 - pos0) / dt, axis0)
+
+
+def light_term(s_l: np.ndarray) -> np.ndarray:
+    """Per-step term of eq. (12): S_L summed over the sensors (last axis)."""
+    return s_l.sum(axis=-1)
+
+
+def fitness(V: np.ndarray, L: np.ndarray) -> np.ndarray:
+    """Eq. (13): f = sum_p V_p L_p. V, L: (n_individuals, n_patterns, n_creatures); creatures of a
+    swarm each contribute their own product (they share the controller)."""
+    return (V * L).sum(axis=(1, 2))

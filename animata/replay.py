@@ -23,6 +23,7 @@ class Recorder:
                                         ("qpos", "xpos", "xquat", "ctrl", "cpg", "angle", "sensors",
                                          "contacts", "obstacle", "creature")}
         m = world.model
+        self.data = mujoco.MjData(m)
         self.foot_of_geom = {int(g): (k, i) for k in range(world.n_creatures)
                              for i, g in enumerate(world.feet[k])}
         self.ground = set(int(g) for g in world.floor_geoms)
@@ -33,7 +34,10 @@ class Recorder:
 
     def _sample(self, sim: Simulator, reading: np.ndarray | None, angle: np.ndarray | None) -> None:
         w, f = self.world, self.frames
-        d = sim.batch.get_data(0)
+        # The evaluated batch is not persistent (that changes the last bits of the result), so
+        # derived quantities (contacts, body poses) come from mj_forward on a copy of the state.
+        d = sim.batch.get_data(0, self.data)
+        mujoco.mj_forward(w.model, d)
         f["qpos"].append(d.qpos.copy())
         f["xpos"].append(d.xpos.copy())
         f["xquat"].append(d.xquat.copy())
@@ -81,7 +85,7 @@ class Recorder:
 
 def simulate_genome(world: World, cfg, genome: np.ndarray, pattern: int, steps: int | None = None,
                     meta: dict | None = None) -> tuple[Trajectory, EpisodeResult]:
-    sim = Simulator(world, cfg, 1, 1, persistent=True)
+    sim = Simulator(world, cfg, 1, 1)
     rec = Recorder(world)
     res = sim.run(np.asarray(genome, dtype=np.float64)[None], [pattern], steps or cfg.episode.steps, rec)
     m = world.model

@@ -53,6 +53,16 @@ class CPG:
         self.x[:] = 0.0 if x0 is None else x0
         self.z[:] = 0.0
 
+    def _inhibition(self, y: np.ndarray) -> np.ndarray:
+        """sum_j a_ij y_j, added in a fixed order: numpy's axis reductions may reorder the sum
+        by array shape, which would make a simulation's result depend on its batch size."""
+        if not self.table.shape[1]:
+            return np.zeros_like(y)
+        acc = y[:, self.table[:, 0]]
+        for c in range(1, self.table.shape[1]):
+            acc += y[:, self.table[:, c]]
+        return self.a * acc
+
     @property
     def y(self) -> np.ndarray:
         """Eq. (8)."""
@@ -63,7 +73,7 @@ class CPG:
         x, z, h = self.x, self.z, self.h
         for _ in range(self.substeps):
             y = np.maximum(x, 0.0)
-            inh = self.a * y[:, self.table].sum(axis=-1) if self.table.shape[1] else 0.0
+            inh = self._inhibition(y)
             dx = (-x - inh - b * z + g) / self.tr  # eq. (6)
             dz = (y - z) / self.ta  # eq. (7)
             x += h * dx

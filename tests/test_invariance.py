@@ -1,0 +1,32 @@
+"""A row's controller output must not depend on how many rows are computed together: this is
+what makes results independent of population slicing, threads and engines (and replays exact)."""
+import numpy as np
+
+from animata.control import ann
+from animata.control.cpg import CPG
+
+
+def test_ann_rows_are_independent_of_batch_size():
+    rng = np.random.default_rng(0)
+    layers = [rng.normal(size=(300, 8, 79)), rng.normal(size=(300, 72, 9))]
+    x = rng.normal(size=(300, 78))
+    ref = ann.forward(layers, x, 1.0)
+    for r in (1, 2, 3, 7, 64, 299):
+        out = ann.forward([np.ascontiguousarray(l[-r:]) for l in layers], np.ascontiguousarray(x[-r:]), 1.0)
+        assert np.array_equal(out, ref[-r:]), r
+
+
+def test_cpg_rows_are_independent_of_batch_size():
+    rng = np.random.default_rng(1)
+    n = 36
+    g, b = rng.uniform(0, 1, (50, n)), rng.uniform(12, 40, (50, n))
+    x0 = np.where(np.arange(n) % 2 == 0, 0.1, 0.0)
+
+    def run(rows):
+        c = CPG(rows, n, 1.070772, 1.181958, 0.153337, 10, 1 / 60, 4, 0.03)
+        c.reset(np.broadcast_to(x0, (rows, n)))
+        return np.array([c.step(g[-rows:], b[-rows:]) for _ in range(30)])
+
+    ref = run(50)
+    for r in (1, 2, 5, 49):
+        assert np.array_equal(run(r), ref[:, -r:]), r

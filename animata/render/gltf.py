@@ -1,0 +1,353 @@
+"""glTF 2.0 binary (.glb) of a trajectory: one animated node per MuJoCo body.
+
+Layout (see docs/render.md):
+
+* node 0 ``mujoco_world``: the root; rotation -90 deg about X turns MuJoCo's Z-up world into
+  glTF's Y-up (a MuJoCo point (x, y, z) lands at glTF (x, z, -y)). Everything else is its child,
+  so inside the root all coordinates are MuJoCo world coordinates in metres.
+* one node per body (flat, children of the root), named by the MuJoCo body name; its
+  translation/rotation are the body's world ``xpos``/``xquat`` (wxyz -> xyzw, sign kept
+  continuous between frames), animated with LINEAR samplers on one shared time accessor, one
+  keyframe per trajectory frame (times = ``traj.time - traj.time[0]``, i.e. the trajectory's
+  fps, 60 by default; ``asset.extras.fps``). Bodies that never move get a static transform.
+* each geom is a child node of its body (``geom_<name>``) at the geom's local pose, with a mesh:
+  sphere, capsule, ellipsoid, cylinder, box, mesh (flat-shaded), plane (a finite quad: its
+  MuJoCo size, or 10 m / the trajectory's extent + 2 m when infinite). Materials from rgba.
+* lights ``light/{j}``: small emissive spheres at their real positions (extras: brightness,
+  kind destination/obstacle); a water surface ``water_surface`` (semi-transparent quad) when
+  ``meta["water_surface_z"]`` is set.
+* node extras: ``mujoco_body`` (the exact body name: three.js strips "/" from node names),
+  ``kind`` (creature/obstacle/world/light/water), ``creature`` index.
+"""
+from __future__ import annotations
+
+import json
+import math
+import re
+from pathlib import Path
+
+import numpy as np
+import pygltflib as G
+
+from animata.render import creature_ids, facts, light_list
+
+ROOT_ROTATION_XYZW = [-math.sqrt(0.5), 0.0, 0.0, math.sqrt(0.5)]  # -90 deg about X
+
+ARRAY_BUFFER, ELEMENT_ARRAY_BUFFER = 34962, 34963
+FLOAT, UINT32 = 5126, 5125
+
+
+def _jsonable(x):
+    return json.loads(json.dumps(x, default=lambda o: o.tolist() if hasattr(o, "tolist") else str(o)))
+
+
+# ---------------------------------------------------------------- primitive meshes (pos, normal, idx)
+def _uv_sphere(n_lat: int = 12, n_lon: int = 24, split: float | None = None):
+    """Unit sphere; with ``split`` the upper half moves up by +split, the lower half down (capsule)."""
+    pos, nrm = [], []
+    lats = list(np.linspace(0, math.pi, n_lat + 1))
+    if split is not None:  # duplicate the equator so the cylinder part has a seam ring on each side
+        lats = sorted(lats + [math.pi / 2] * (1 if n_lat % 2 == 0 else 2))
+    rings = []
+    for k, th in enumerate(lats):
+        ring = []
+        for j in range(n_lon + 1):
+            ph = 2 * math.pi * j / n_lon
+            n = np.array([math.sin(th) * math.cos(ph), math.sin(th) * math.sin(ph), math.cos(th)])
+            p = n.copy()
+            if split is not None:
+                upper = th < math.pi / 2 or (th == math.pi / 2 and k == lats.index(math.pi / 2))
+                p[2] += split if upper else -split
+            ring.append(len(pos))
+            pos.append(p)
+            nrm.append(n)
+        rings.append(ring)
+    idx = []
+    for a, b in zip(rings[:-1], rings[1:]):
+        for j in range(n_lon):
+            idx += [a[j], b[j], a[j + 1], a[j + 1], b[j], b[j + 1]]
+    return np.array(pos), np.array(nrm), np.array(idx)
+
+
+def _cylinder(r: float, h: float, n: int = 24):
+    pos, nrm, idx = [], [], []
+    for j in range(n + 1):
+        ph = 2 * math.pi * j / n
+        c, s = math.cos(ph), math.sin(ph)
+        pos += [[r * c, r * s, -h], [r * c, r * s, h]]
+        nrm += [[c, s, 0], [c, s, 0]]
+    for j in range(n):
+        a = 2 * j
+        idx += [a, a + 2, a + 1, a + 1, a + 2, a + 3]
+    for z, sgn in ((h, 1.0), (-h, -1.0)):
+        centre = len(pos)
+        pos.append([0, 0, z])
+        nrm.append([0, 0, sgn])
+        for j in range(n + 1):
+            ph = 2 * math.pi * j / n
+            pos.append([r * math.cos(ph), r * math.sin(ph), z])
+            nrm.append([0, 0, sgn])
+        for j in range(n):
+            a, b = centre + 1 + j, centre + 2 + j
+            idx += [centre, a, b] if sgn > 0 else [centre, b, a]
+    return np.array(pos, float), np.array(nrm, float), np.array(idx)
+
+
+def _box(sx: float, sy: float, sz: float):
+    pos, nrm, idx = [], [], []
+    for axis in range(3):
+        for sgn in (1.0, -1.0):
+            n = np.zeros(3)
+            n[axis] = sgn
+            u, v = np.zeros(3), np.zeros(3)
+            u[(axis + 1) % 3] = 1.0
+            v[(axis + 2) % 3] = 1.0
+            if sgn < 0:
+                u, v = v, u
+            base = len(pos)
+            for a, b in ((-1, -1), (1, -1), (1, 1), (-1, 1)):
+                pos.append((n + a * u + b * v) * [sx, sy, sz])
+                nrm.append(n)
+            idx += [base, base + 1, base + 2, base, base + 2, base + 3]
+    return np.array(pos), np.array(nrm), np.array(idx)
+
+
+def _quad(hx: float, hy: float, z: float = 0.0):
+    pos = np.array([[-hx, -hy, z], [hx, -hy, z], [hx, hy, z], [-hx, hy, z]], float)
+    return pos, np.tile([0.0, 0.0, 1.0], (4, 1)), np.array([0, 1, 2, 0, 2, 3])
+
+
+def _mesh(model, mesh_id: int):
+    va, vn = model.mesh_vertadr[mesh_id], model.mesh_vertnum[mesh_id]
+    fa, fn = model.mesh_faceadr[mesh_id], model.mesh_facenum[mesh_id]
+    v = np.asarray(model.mesh_vert[va:va + vn], float)
+    f = np.asarray(model.mesh_face[fa:fa + fn], int)
+    tri = v[f]  # (F, 3, 3): unshared vertices, flat normals
+    n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    ln = np.linalg.norm(n, axis=1, keepdims=True)
+    n = np.where(ln > 1e-12, n / np.maximum(ln, 1e-12), [0.0, 0.0, 1.0])
+    return tri.reshape(-1, 3), np.repeat(n, 3, axis=0), np.arange(3 * len(f))
+
+
+def geom_mesh(model, g: int, plane_half: float):
+    """(positions, normals, indices) of geom g in its own frame, or None when not drawable."""
+    t = int(model.geom_type[g])
+    s = model.geom_size[g]
+    if t == 0:  # plane
+        return _quad(s[0] if s[0] > 0 else plane_half, s[1] if s[1] > 0 else plane_half)
+    if t == 2:
+        p, n, i = _uv_sphere()
+        return p * s[0], n, i
+    if t == 3:
+        p, n, i = _uv_sphere(split=s[1] / s[0])
+        return p * s[0], n, i
+    if t == 4:
+        p, n, i = _uv_sphere()
+        n = n / s[:3]
+        return p * s[:3], n / np.linalg.norm(n, axis=1, keepdims=True), i
+    if t == 5:
+        return _cylinder(s[0], s[1])
+    if t == 6:
+        return _box(*s[:3])
+    if t == 7 and model.geom_dataid[g] >= 0:
+        return _mesh(model, int(model.geom_dataid[g]))
+    return None
+
+
+# ---------------------------------------------------------------- writer
+class _Builder:
+    def __init__(self):
+        self.blob = bytearray()
+        self.g = G.GLTF2()
+        self.materials: dict[tuple, int] = {}
+
+    def view(self, arr: np.ndarray, target: int | None) -> int:
+        while len(self.blob) % 4:
+            self.blob.append(0)
+        data = np.ascontiguousarray(arr).tobytes()
+        self.g.bufferViews.append(G.BufferView(buffer=0, byteOffset=len(self.blob), byteLength=len(data),
+                                               target=target))
+        self.blob += data
+        return len(self.g.bufferViews) - 1
+
+    def accessor(self, arr: np.ndarray, kind: str, target: int | None = None, minmax: bool = False) -> int:
+        arr = np.asarray(arr)
+        ctype = FLOAT if arr.dtype == np.float32 else UINT32
+        acc = G.Accessor(bufferView=self.view(arr, target), componentType=ctype, count=len(arr), type=kind)
+        if minmax:
+            flat = arr.reshape(len(arr), -1)
+            acc.min = [float(x) if ctype == FLOAT else int(x) for x in flat.min(0)]
+            acc.max = [float(x) if ctype == FLOAT else int(x) for x in flat.max(0)]
+        self.g.accessors.append(acc)
+        return len(self.g.accessors) - 1
+
+    def material(self, rgba, emissive=None, double=False) -> int:
+        rgba = [float(min(1.0, max(0.0, c))) for c in rgba]
+        key = (tuple(round(c, 4) for c in rgba), tuple(emissive or ()), double)
+        if key not in self.materials:
+            m = G.Material(name=f"rgba_{'_'.join(f'{c:.2f}' for c in rgba)}",
+                           pbrMetallicRoughness=G.PbrMetallicRoughness(baseColorFactor=rgba, metallicFactor=0.0,
+                                                                       roughnessFactor=0.8),
+                           doubleSided=double, alphaMode="BLEND" if rgba[3] < 0.999 else "OPAQUE")
+            if emissive:
+                m.emissiveFactor = [float(c) for c in emissive]
+            self.g.materials.append(m)
+            self.materials[key] = len(self.g.materials) - 1
+        return self.materials[key]
+
+    def mesh(self, name: str, pos, nrm, idx, material: int) -> int:
+        pa = self.accessor(np.asarray(pos, np.float32), "VEC3", ARRAY_BUFFER, minmax=True)
+        na = self.accessor(np.asarray(nrm, np.float32), "VEC3", ARRAY_BUFFER)
+        ia = self.accessor(np.asarray(idx, np.uint32), "SCALAR", ELEMENT_ARRAY_BUFFER)
+        prim = G.Primitive(attributes=G.Attributes(POSITION=pa, NORMAL=na), indices=ia, material=material)
+        self.g.meshes.append(G.Mesh(name=name, primitives=[prim]))
+        return len(self.g.meshes) - 1
+
+    def node(self, **kw) -> int:
+        self.g.nodes.append(G.Node(**kw))
+        return len(self.g.nodes) - 1
+
+
+def _xyzw(q_wxyz) -> list[float]:
+    q = np.asarray(q_wxyz, float)
+    q = q / np.linalg.norm(q)
+    return [float(q[1]), float(q[2]), float(q[3]), float(q[0])]
+
+
+def continuous_xyzw(q_wxyz: np.ndarray) -> np.ndarray:
+    """(T, 4) wxyz -> unit xyzw with the sign flipped where needed to stay continuous."""
+    q = np.asarray(q_wxyz, float)[:, [1, 2, 3, 0]]
+    q = q / np.linalg.norm(q, axis=1, keepdims=True)
+    for i in range(1, len(q)):
+        if np.dot(q[i], q[i - 1]) < 0:
+            q[i] = -q[i]
+    return q
+
+
+def _body_kind(name: str) -> tuple[str, int | None]:
+    m = re.match(r"c(\d+)/", name)
+    if m:
+        return "creature", int(m.group(1))
+    if name.startswith("obstacle/"):
+        return "obstacle", None
+    return ("world", None) if name == "world" else ("body", None)
+
+
+def build_gltf(model, traj) -> G.GLTF2:
+    """The glTF document (binary blob attached) for ``traj`` in ``model``'s world."""
+    b = _Builder()
+    g = b.g
+    T = len(traj.time)
+    times = np.asarray(traj.time - traj.time[0], np.float32)
+    span = np.ptp(traj.xpos[:, 1:, :2].reshape(-1, 2), axis=0).max() if model.nbody > 1 else 0.0
+    plane_half = float(max(10.0, span + 2.0))
+    info = facts(model, traj)
+    lights = light_list(model, traj)
+
+    root = b.node(name="mujoco_world", rotation=ROOT_ROTATION_XYZW, children=[],
+                  extras={"note": "rotates MuJoCo Z-up to glTF Y-up; children are in MuJoCo world coordinates"})
+    g.scenes = [G.Scene(name="animata", nodes=[root])]
+    g.scene = 0
+    mesh_cache: dict[tuple, int] = {}
+
+    body_nodes = {}
+    for body in range(model.nbody):
+        name = model.body(body).name or f"body{body}"
+        kind, k = _body_kind(name if body else "world")
+        extras = {"mujoco_body": name if body else "world", "mujoco_id": body, "kind": kind}
+        if k is not None:
+            extras["creature"] = k
+        nid = b.node(name=name if body else "world", children=[], extras=extras)
+        if body:
+            g.nodes[nid].translation = [float(x) for x in traj.xpos[0, body]]
+            g.nodes[nid].rotation = _xyzw(traj.xquat[0, body])
+        g.nodes[root].children.append(nid)
+        body_nodes[body] = nid
+
+    for geom in range(model.ngeom):
+        if model.geom_group[geom] >= 3 or model.geom_rgba[geom, 3] <= 0.0 and model.geom_matid[geom] < 0:
+            continue
+        made = geom_mesh(model, geom, plane_half)
+        if made is None:
+            continue
+        matid = model.geom_matid[geom]
+        rgba = model.mat_rgba[matid].copy() if matid >= 0 else model.geom_rgba[geom]
+        if matid >= 0 and (model.mat_texid[matid] >= 0).any():  # textures are not exported: a mid grey
+            rgba[:3] *= np.array([0.55, 0.6, 0.65])
+        plane = int(model.geom_type[geom]) == 0
+        mat = b.material(rgba, double=plane)
+        key = (int(model.geom_type[geom]), tuple(np.round(model.geom_size[geom], 9)), int(model.geom_dataid[geom]),
+               mat)
+        if key not in mesh_cache:
+            mesh_cache[key] = b.mesh(f"mesh{len(mesh_cache)}", *made, material=mat)
+        gname = model.geom(geom).name or f"geom{geom}"
+        child = b.node(name=f"geom_{gname}", mesh=mesh_cache[key],
+                       translation=[float(x) for x in model.geom_pos[geom]], rotation=_xyzw(model.geom_quat[geom]),
+                       extras={"mujoco_geom": gname, **({"plane": True} if plane else {})})
+        g.nodes[body_nodes[int(model.geom_bodyid[geom])]].children.append(child)
+
+    # animation: one shared time input, translation + rotation per moving body
+    samplers, channels = [], []
+    t_acc = b.accessor(times, "SCALAR", minmax=True) if T > 1 else None
+    for body in range(1, model.nbody):
+        if t_acc is None:
+            break
+        xp, xq = traj.xpos[:, body], continuous_xyzw(traj.xquat[:, body])
+        if np.ptp(xp, axis=0).max() < 1e-9 and np.ptp(xq, axis=0).max() < 1e-9:
+            continue
+        nid = body_nodes[body]
+        for path, data, kind in (("translation", xp, "VEC3"), ("rotation", xq, "VEC4")):
+            out = b.accessor(np.asarray(data, np.float32), kind)
+            samplers.append(G.AnimationSampler(input=t_acc, output=out, interpolation="LINEAR"))
+            channels.append(G.AnimationChannel(sampler=len(samplers) - 1,
+                                               target=G.AnimationChannelTarget(node=nid, path=path)))
+    if channels:
+        g.animations = [G.Animation(name="trajectory", samplers=samplers, channels=channels)]
+
+    # lights: emissive spheres at their real position (the viewer adds direction cues)
+    light_mesh = {}
+    for L in lights:
+        rgb = L["rgb"]
+        mat = b.material((*rgb, 1.0), emissive=rgb)
+        if mat not in light_mesh:
+            p, n, i = _uv_sphere(8, 16)
+            light_mesh[mat] = b.mesh(f"light_marker{len(light_mesh)}", p * 0.08, n, i, mat)
+        nid = b.node(name=L["name"], mesh=light_mesh[mat], translation=[float(x) for x in L["pos"]],
+                     extras={"kind": "light", "mujoco_site": L["name"], "brightness": L["brightness"],
+                             "role": "destination" if L["brightness"] > 0 else "obstacle"})
+        g.nodes[root].children.append(nid)
+
+    water_z = traj.meta.get("water_surface_z")
+    if water_z is not None:
+        centre = traj.xpos[:, 1:].reshape(-1, 3).mean(0) if model.nbody > 1 else np.zeros(3)
+        mat = b.material((0.2, 0.45, 0.85, 0.35), double=True)
+        mid = b.mesh("water_surface", *_quad(plane_half, plane_half), material=mat)
+        nid = b.node(name="water_surface", mesh=mid, translation=[float(centre[0]), float(centre[1]), float(water_z)],
+                     extras={"kind": "water"})
+        g.nodes[root].children.append(nid)
+
+    for n in g.nodes:
+        if not n.children:
+            n.children = None
+    g.buffers = [G.Buffer(byteLength=len(b.blob))]
+    g.asset = G.Asset(version="2.0", generator="animata (pygltflib)", extras=_jsonable({
+        "fps": traj.fps, "frames": T, "time_offset_s": float(traj.time[0]),
+        "keyframes": "one per trajectory frame (control period); LINEAR interpolation",
+        "up": "node mujoco_world rotates MuJoCo Z-up to glTF Y-up; inside it MuJoCo world coordinates, metres",
+        "facts": info, "meta": traj.meta, "lights": [{"name": L["name"], "pos": L["pos"], "brightness": L["brightness"]}
+                                                     for L in lights],
+        "creatures": creature_ids(model)}))
+    g.set_binary_blob(bytes(b.blob))
+    return g
+
+
+def glb_bytes(model, traj) -> bytes:
+    return b"".join(build_gltf(model, traj).save_to_bytes())
+
+
+def write_glb(model, traj, path: str | Path) -> dict:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    data = glb_bytes(model, traj)
+    path.write_bytes(data)
+    return {"path": str(path), "bytes": len(data), "frames": len(traj.time), "fps": traj.fps}

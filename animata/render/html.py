@@ -1,0 +1,82 @@
+"""One self-contained HTML viewer: the three.js bundle and the .glb (base64) inlined.
+
+The bundle is built from ``animata/render/viewer`` (``npm ci && npm run build`` there, which the
+project's Makefile runs) into ``animata/render/viewer/dist/viewer.js``. The page opens from
+``file://`` with no network: play/pause, timeline, speed, orbit camera and follow camera, a facts
+panel. ``window.animata`` exposes ``ready``, ``duration``, ``setTime(t)``, ``play()``,
+``pause()`` and ``bodyWorldPosition(name)`` (MuJoCo Z-up world coordinates) for tests.
+"""
+from __future__ import annotations
+
+import base64
+import html as _html
+import json
+from pathlib import Path
+
+from animata.render import FAR_LIGHT_M, creature_ids, facts, light_list, root_body
+
+VIEWER_DIR = Path(__file__).resolve().parent / "viewer"
+BUNDLE = VIEWER_DIR / "dist" / "viewer.js"
+
+
+class ViewerNotBuilt(RuntimeError):
+    """The three.js bundle has not been built."""
+
+
+def bundle_js() -> str:
+    if not BUNDLE.is_file():
+        raise ViewerNotBuilt(f"the HTML viewer bundle {BUNDLE} is not built: run `npm ci && npm run build` in "
+                             f"{VIEWER_DIR} (or `make viewer`)")
+    js = BUNDLE.read_text(encoding="utf-8")
+    if "</script" in js.lower():
+        raise ViewerNotBuilt(f"{BUNDLE} contains '</script' and cannot be inlined")
+    return js
+
+
+_CSS = """
+html, body { margin: 0; height: 100%; overflow: hidden; background: #bfd4e6;
+  font: 13px/1.35 system-ui, -apple-system, "Segoe UI", sans-serif; }
+canvas { display: block; }
+#facts { position: absolute; top: 10px; left: 10px; background: rgba(20, 28, 36, .78); color: #eef;
+  padding: 8px 12px; border-radius: 6px; min-width: 180px; }
+#facts .row { display: flex; justify-content: space-between; gap: 14px; }
+#facts .k { color: #9ab; }
+#controls { position: absolute; left: 10px; right: 10px; bottom: 10px; display: flex; gap: 10px;
+  align-items: center; background: rgba(20, 28, 36, .78); color: #eef; padding: 6px 10px; border-radius: 6px; }
+#controls #scrub { flex: 1; }
+#controls button, #controls select { font: inherit; }
+#time { font-variant-numeric: tabular-nums; min-width: 110px; }
+"""
+
+
+def viewer_html(model, traj, glb: bytes, title: str | None = None) -> str:
+    """The page as a string (raises ViewerNotBuilt when the bundle is missing)."""
+    js = bundle_js()
+    info = facts(model, traj)
+    lights = [{"name": L["name"], "pos": [float(x) for x in L["pos"]], "brightness": L["brightness"],
+               "rgb": list(L["rgb"])} for L in light_list(model, traj)]
+    ks = creature_ids(model)
+    data = {"glb": base64.b64encode(glb).decode("ascii"), "facts": info, "lights": lights,
+            "follow": model.body(root_body(model, ks[0])).name if ks else None, "far_light_m": FAR_LIGHT_M,
+            "water_surface_z": traj.meta.get("water_surface_z")}
+    payload = json.dumps(data, default=lambda o: o.tolist() if hasattr(o, "tolist") else str(o))
+    payload = payload.replace("</", "<\\/")
+    title = title or "animata: " + " / ".join(str(info[k]) for k in ("scenario", "generation") if k in info)
+    return (f"<!DOCTYPE html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\">\n"
+            f"<meta name=\"viewport\" content=\"width=device-width, initial-scale=1\">\n"
+            f"<title>{_html.escape(title)}</title>\n<style>{_CSS}</style>\n</head>\n<body>\n"
+            f"<script id=\"animata-data\" type=\"application/json\">{payload}</script>\n"
+            f"<script>{js}</script>\n</body>\n</html>\n")
+
+
+def write_html(model, traj, path: str | Path, glb: bytes | None = None) -> dict:
+    """Write the viewer to ``path``; ``glb`` defaults to a fresh :func:`animata.render.gltf.glb_bytes`."""
+    if glb is None:
+        from animata.render.gltf import glb_bytes
+
+        glb = glb_bytes(model, traj)
+    text = viewer_html(model, traj, glb)
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(text, encoding="utf-8")
+    return {"path": str(path), "bytes": len(text.encode("utf-8"))}

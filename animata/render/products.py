@@ -1,0 +1,102 @@
+"""The one entry point of the render room: a trajectory in, every requested product out."""
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+
+from animata.render import gl
+
+
+def is_ok(value: str) -> bool:
+    """True when a :func:`render_products` value is a written path (not 'error: ...'/'skipped: ...')."""
+    return not (value.startswith("error:") or value.startswith("skipped:"))
+
+
+def _resolve(p: Path | str | None, out_dir: Path) -> Path | None:
+    if p is None:
+        return None
+    p = Path(p)
+    return p if p.is_absolute() else out_dir / p
+
+
+def render_products(model, traj, out_dir: Path, *, video: Path | None, html: Path | None, gltf: Path | None,
+                    plots: Path | None, history_csv: Path | None, progress: bool = True) -> dict:
+    """Write each product whose path is not None; relative paths are taken inside ``out_dir``.
+
+    Returns ``{product: path}`` for every requested product, where a product that could not be
+    made holds a one-line ``"error: ..."`` or ``"skipped: ..."`` string instead (the others are
+    still written). ``plots`` is a folder; its figures are listed as ``"plots/<name>"``. A video
+    without a headless OpenGL backend is skipped with one line, also printed to stderr. With
+    ``progress`` a tqdm bar (video) and one line per product go to stderr. Timings (seconds)
+    are under ``"seconds"``.
+    """
+    out_dir = Path(out_dir)
+    out: dict = {}
+    seconds: dict[str, float] = {}
+    video, html, gltf, plots = (_resolve(p, out_dir) for p in (video, html, gltf, plots))
+    say = (lambda s: print(s, file=sys.stderr, flush=True)) if progress else (lambda s: None)
+
+    def attempt(name: str, fn) -> None:
+        t0 = time.perf_counter()
+        try:
+            out[name] = str(fn())
+        except Exception as e:  # noqa: BLE001 - one product failing must not stop the others
+            out[name] = f"error: {type(e).__name__}: {e}"
+        seconds[name] = round(time.perf_counter() - t0, 3)
+        say(f"{name}: {out[name]}")
+
+    glb: dict = {}
+    if gltf is not None or html is not None:
+        from animata.render.gltf import glb_bytes
+
+        def make_glb() -> str:
+            glb["bytes"] = glb_bytes(model, traj)
+            if gltf is not None:
+                gltf.parent.mkdir(parents=True, exist_ok=True)
+                gltf.write_bytes(glb["bytes"])
+                return str(gltf)
+            return "in memory"
+
+        attempt("gltf", make_glb)
+        if gltf is None:
+            out.pop("gltf")
+    if html is not None:
+        from animata.render.html import write_html
+
+        def make_html() -> str:
+            if "bytes" not in glb:
+                raise RuntimeError(f"no glTF to embed ({out.get('gltf', 'not built')})")
+            return write_html(model, traj, html, glb=glb["bytes"])["path"]
+
+        attempt("html", make_html)
+    if plots is not None:
+        from animata.render.plots import write_plots
+
+        t0 = time.perf_counter()
+        res = write_plots(model, traj, plots, history_csv)
+        for k, v in res.items():
+            if v.startswith("error: FileNotFoundError: no history.csv"):
+                v = "skipped: no history.csv"
+            out[f"plots/{k}"] = v
+        good = [v for v in res.values() if is_ok(v)]
+        out["plots"] = str(plots) if good else "error: no plot could be drawn"
+        seconds["plots"] = round(time.perf_counter() - t0, 3)
+        say(f"plots: {out['plots']} ({len(good)}/{len(res)} figures)")
+    if video is not None:
+        from animata.render.video import NoGLError, render_video
+
+        gl.setup()
+        t0 = time.perf_counter()
+        try:
+            out["video"] = render_video(model, traj, video, progress=progress)["path"]
+            say(f"video: {out['video']}")
+        except NoGLError as e:
+            out["video"] = f"skipped: no video: {e}"
+            print(f"animata: {out['video']}", file=sys.stderr, flush=True)
+        except Exception as e:  # noqa: BLE001
+            out["video"] = f"error: {type(e).__name__}: {e}"
+            say(f"video: {out['video']}")
+        seconds["video"] = round(time.perf_counter() - t0, 3)
+    out["seconds"] = seconds
+    return out

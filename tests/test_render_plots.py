@@ -1,0 +1,107 @@
+"""The figures (matplotlib Agg), the products entry point without video, and `animata render`'s guards."""
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import imageio.v3 as iio
+import numpy as np
+import pytest
+
+from animata.errors import UserError
+from animata.render.plots import SIZE_PX, spine_joints, write_plots
+from animata.render.products import is_ok, render_products
+from render_fixture import make_world
+
+NAMES = ("fitness", "joint_angles", "cpg", "trajectory", "footfall")
+
+
+@pytest.fixture(scope="module")
+def world():
+    return make_world(3.0)
+
+
+def _history(path: Path, n: int = 25) -> Path:
+    rng = np.random.default_rng(1)
+    best = np.maximum.accumulate(rng.normal(1, 0.2, n)) + np.linspace(0, 2, n)
+    rows = [f"{g},{best[g]:.4f},{best[g] - 0.8:.4f},{0.1 + 0.01 * g:.4f},{g * 3}" for g in range(n)]
+    path.write_text("generation,best,mean,std,evaluations\n" + "\n".join(rows) + "\n")
+    return path
+
+
+def _not_blank(png: Path) -> np.ndarray:
+    img = iio.imread(png)[..., :3].astype(float)
+    assert img.shape[:2] == (SIZE_PX[1], SIZE_PX[0]), png
+    assert img.std() > 10.0, png
+    nonwhite = (img < 240).any(axis=-1).mean()
+    assert 0.03 < nonwhite < 0.97, (png, nonwhite)
+    return img
+
+
+def test_every_plot_is_written_at_its_size_and_not_blank(world, tmp_path):
+    model, traj = world
+    res = write_plots(model, traj, tmp_path / "plots", _history(tmp_path / "history.csv"))
+    assert set(res) == set(NAMES)
+    for name in NAMES:
+        assert res[name] == str(tmp_path / "plots" / f"{name}.png")
+        _not_blank(Path(res[name]))
+
+
+def test_spine_joints_run_head_to_tail_without_limbs(world):
+    model, _ = world
+    assert [model.joint(j).name for j in spine_joints(model, 0)] == [f"c0/spine_{i}" for i in range(4)]
+
+
+def test_trajectory_plot_draws_lights_in_their_colours(world, tmp_path):
+    model, traj = world
+    res = write_plots(model, traj, tmp_path, None)
+    img = iio.imread(res["trajectory"])[..., :3].astype(int)
+    r, g, b = img[..., 0], img[..., 1], img[..., 2]
+    assert ((r > 200) & (g < 80) & (b < 80)).sum() > 30  # red obstacle light (near: a star)
+    assert ((g > 200) & (r < 150) & (b < 100)).sum() > 30  # green destination light (100 m: an arrow)
+
+
+def test_missing_history_only_skips_the_fitness_plot(world, tmp_path):
+    model, traj = world
+    res = write_plots(model, traj, tmp_path, tmp_path / "nope.csv")
+    assert res["fitness"].startswith("error: FileNotFoundError")
+    assert all(is_ok(res[n]) for n in NAMES if n != "fitness")
+
+
+def test_bad_history_columns_are_reported(world, tmp_path):
+    model, traj = world
+    bad = tmp_path / "history.csv"
+    bad.write_text("gen,score\n0,1\n")
+    res = write_plots(model, traj, tmp_path, bad)
+    assert "missing column 'generation'" in res["fitness"]
+
+
+def test_render_products_writes_what_was_asked(world, tmp_path):
+    model, traj = world
+    res = render_products(model, traj, tmp_path, video=None, html="viewer.html", gltf="best.glb", plots="plots",
+                          history_csv=_history(tmp_path / "history.csv"), progress=False)
+    assert res["gltf"] == str(tmp_path / "best.glb") and (tmp_path / "best.glb").stat().st_size > 10_000
+    assert res["html"] == str(tmp_path / "viewer.html")
+    assert (tmp_path / "viewer.html").read_text().count("animata-data") == 2
+    assert res["plots"] == str(tmp_path / "plots")
+    assert sorted(p.name for p in (tmp_path / "plots").glob("*.png")) == sorted(f"{n}.png" for n in NAMES)
+    assert "video" not in res
+    only = render_products(model, traj, tmp_path / "x", video=None, html=None, gltf=None, plots="p",
+                           history_csv=None, progress=False)
+    assert only["plots/fitness"] == "skipped: no history.csv" and is_ok(only["plots"])
+    assert not (tmp_path / "x" / "best.glb").exists()
+
+
+def test_cli_render_refuses_to_overwrite_without_force(tmp_path):
+    from animata.cli import render as cli
+
+    ap = argparse.ArgumentParser()
+    sub = ap.add_subparsers()
+    cli.add_parser(sub)
+    (tmp_path / "best.glb").write_bytes(b"old")
+    args = ap.parse_args(["render", str(tmp_path), "--no-video"])
+    with pytest.raises(UserError, match="best.glb.*--force"):
+        cli.run(args)
+    assert (tmp_path / "best.glb").read_bytes() == b"old"
+    with pytest.raises(UserError, match="not a run directory"):
+        cli.run(ap.parse_args(["render", str(tmp_path / "missing")]))

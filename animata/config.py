@@ -54,7 +54,7 @@ class EpisodeSection:
 @dataclass
 class ANNSection:
     hidden: int = 8  # hidden sigmoid neurons; 0 = inputs connect straight to the outputs
-    temperature: float = 1.0  # T of eq. (5)
+    temperature: float = 4.0  # T of eq. (5); paper gives no value (docs/paper.md)
 
 
 @dataclass
@@ -68,6 +68,7 @@ class CPGSection:
     b_max: float = 40.0
     output_scale: float = 0.03  # torque = gear * tanh((y - z) / output_scale)
     dt_substeps: int = 4  # Euler substeps of the CPG per control period
+    motor_synapses: bool = True  # evolved CPG-to-actuator weights (animata/control/controller.py)
 
 
 @dataclass

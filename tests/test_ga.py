@@ -51,7 +51,7 @@ def test_output_neuron_slices_are_the_incoming_synapses_of_the_last_layer():
     s = LAYOUT.output_neuron_slices()
     assert len(s) == LAYOUT.n_outputs == 72
     assert np.all(s[:, 1] - s[:, 0] == LAYOUT.hidden + 1)
-    assert s[-1, 1] == LAYOUT.n_genes
+    assert s[-1, 1] == LAYOUT.n_ann_genes == LAYOUT.n_genes - LAYOUT.n_dof  # motor synapses follow
     genome = np.arange(LAYOUT.n_genes, dtype=float)[None]
     last = LAYOUT.unpack(genome)[-1][0]  # (n_out, hidden + 1)
     for k in (0, 17, 71):

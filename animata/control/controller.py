@@ -5,6 +5,11 @@ concatenated. A row is one neuron's incoming synapses, so the crossover of secti
 synapses of one output neuron) is a swap of one contiguous slice.
 ANN inputs (Table 2): for each sensor S_L, S_I, S_P; then for each DOF cos(theta_A), omega_A/omega_max.
 ANN outputs: g_i for each DOF, then b_i for each DOF (the CPG parameters of eq. 6).
+Motor synapses (section 3: "the GA optimizes synaptic weights of ANNs and CPGs"): with
+`motor=True` the genome ends with one weight w_i in [-1, 1] per DOF from CPG neuron i to its
+actuator, torque_i = gear_i * w_i * tanh((y_i - z_i) / scale). It lets evolution choose each
+joint's sign and strength, which the two fixed antagonist groups of the CPG cannot
+(docs/paper.md, "CPG output").
 """
 from __future__ import annotations
 
@@ -18,6 +23,7 @@ class Layout:
     n_sensors: int
     n_dof: int
     hidden: int
+    motor: bool = True
 
     @property
     def n_inputs(self) -> int:
@@ -34,8 +40,18 @@ class Layout:
         return [(self.n_outputs, self.n_inputs + 1)]
 
     @property
-    def n_genes(self) -> int:
+    def n_ann_genes(self) -> int:
         return sum(r * c for r, c in self.shapes)
+
+    @property
+    def n_genes(self) -> int:
+        return self.n_ann_genes + (self.n_dof if self.motor else 0)
+
+    def motor_weights(self, genomes: np.ndarray) -> np.ndarray:
+        """(m, n_dof) CPG-to-actuator synapses (ones when motor synapses are off)."""
+        if not self.motor:
+            return np.ones((len(genomes), self.n_dof))
+        return genomes[:, self.n_ann_genes:]
 
     def unpack(self, genomes: np.ndarray) -> list[np.ndarray]:
         """(m, n_genes) -> per-layer weights (m, n_out, n_in + 1), views where possible."""
@@ -48,6 +64,6 @@ class Layout:
     def output_neuron_slices(self) -> np.ndarray:
         """(n_outputs, 2) gene index ranges [start, stop) of each output neuron's incoming synapses."""
         r, c = self.shapes[-1]
-        start = self.n_genes - r * c
+        start = self.n_ann_genes - r * c
         s = start + c * np.arange(r)
         return np.stack([s, s + c], axis=1)

@@ -9,7 +9,9 @@ size, the thread count or the engine: the replay of one individual reproduces it
 """
 from __future__ import annotations
 
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import mujoco
 import numpy as np
@@ -27,8 +29,25 @@ _UNSTABLE_WARNINGS = [int(mujoco.mjtWarning.mjWARN_BADQACC), int(mujoco.mjtWarni
                       int(mujoco.mjtWarning.mjWARN_BADQVEL)]
 
 
+class Part(NamedTuple):
+    """A contiguous range of simulations (and their controller rows) stepped as one unit."""
+    sims: slice
+    rows: slice
+    ids: np.ndarray | None  # int32 simulation ids for Batch.step, None = all
+    n: int  # simulations in the part
+
+
+def split(nsim: int, ncre: int, parts: int) -> list[Part]:
+    """nsim simulations cut into `parts` contiguous, nearly equal parts."""
+    if parts <= 1 or nsim < 2:
+        return [Part(slice(0, nsim), slice(0, nsim * ncre), None, nsim)]
+    edges = np.linspace(0, nsim, min(parts, nsim) + 1).round().astype(int)
+    return [Part(slice(a, b), slice(a * ncre, b * ncre), np.arange(a, b, dtype=np.int32), b - a)
+            for a, b in zip(edges[:-1], edges[1:])]
+
+
 def layout_for(world: World, cfg: Config) -> Layout:
-    return Layout(world.n_sensors, world.n_dof, cfg.ann.hidden)
+    return Layout(world.n_sensors, world.n_dof, cfg.ann.hidden, cfg.cpg.motor_synapses)
 
 
 @dataclass
@@ -42,12 +61,18 @@ class EpisodeResult:
 class Simulator:
     """A live batch of nsim simulations of one world, reused across generations."""
 
-    def __init__(self, world: World, cfg: Config, nsim: int, nthread: int = 0, persistent: bool = False):
+    def __init__(self, world: World, cfg: Config, nsim: int, nthread: int = 0, persistent: bool = False,
+                 overlap: bool | None = None):
         self.world, self.cfg, self.nsim = world, cfg, nsim
         self.layout = layout_for(world, cfg)
         # persistent=True keeps a whole MjData per simulation (contacts readable): replay only.
         self.batch = mjbatch.Batch(world.model, nsim, nthread, persistent=persistent)
         b = self.batch
+        # Overlap (docs/scaling.md): the simulations are cut in two halves; while MuJoCo steps one
+        # half in a background thread (the GIL is released in C), Python runs the controller of the
+        # other. Every row's arithmetic is the same as without it, so results are bit-identical.
+        # With one physics thread there is nothing to overlap with: the run stays on one core.
+        self.overlap = (b.nthread > 1 and nsim >= 2) if overlap is None else (overlap and nsim >= 2)
         self.qpos, self.qvel, self.ctrl = b.bind("qpos"), b.bind("qvel"), b.bind("ctrl")
         self.site_xpos, self.site_xmat = b.bind("site_xpos"), b.bind("site_xmat")
         self.xpos = b.bind("xpos")
@@ -117,7 +142,7 @@ class Simulator:
         n = w.n_dof
         g = c.g_max * out[:, :n]
         b = c.b_min + (c.b_max - c.b_min) * out[:, n:]
-        return self.cpg.step(g, b), angle
+        return self.cpg.step(g, b) * self.motor, angle
 
     # -- an episode ---------------------------------------------------------------------------
     def run(self, genomes: np.ndarray, patterns: list[int], steps: int, recorder=None) -> EpisodeResult:
@@ -138,6 +163,7 @@ class Simulator:
         # Weights per row: row r = (sim s = i * n_pat + p, creature k) uses individual i.
         row_ind = np.repeat(np.arange(n_ind), n_pat * n_cre)
         weights = [lw[row_ind] for lw in self.layout.unpack(genomes)]
+        self.motor = self.layout.motor_weights(genomes)[row_ind]
         self.cpg.reset(np.broadcast_to(self.cpg_x0, self.cpg.x.shape))
         V = np.zeros((self.nsim, n_cre))
         L = np.zeros((self.nsim, n_cre))

@@ -121,6 +121,11 @@ def replay_run(run_dir: Path, pattern: int = 0) -> tuple[mujoco.MjModel, Traject
     from animata.run import world_for
     cfg, best = load_run(run_dir)
     world = world_for(cfg, Path(run_dir))
+    from animata.evaluate.episode import layout_for
+    n_genes = layout_for(world, cfg).n_genes
+    if len(best["genome"]) != n_genes:
+        raise UserError(f"{run_dir}: best genome has {len(best['genome'])} genes but this version's controller "
+                        f"needs {n_genes}; the run was made by an incompatible animata version")
     n = len(world.scenario.patterns)
     if not 0 <= pattern < n:
         raise UserError(f"--pattern must be in [0, {n - 1}] for scenario {world.scenario.name}, got {pattern}")

@@ -201,7 +201,7 @@ def _render_in_process(model, traj, path: Path, width: int, height: int, max_fps
     look = _smooth(traj.xpos[:, root], traj.fps)
     cam = mujoco.MjvCamera()
     cam.type = mujoco.mjtCamera.mjCAMERA_FREE
-    cam.distance = max(1.2, 2.8 * L)
+    cam.distance = max(0.8, 1.7 * L)  # the creature fills about half the frame
     cam.elevation = -28.0
     heading = traj.xpos[-1, root, :2] - traj.xpos[0, root, :2]
     cam.azimuth = (math.degrees(math.atan2(heading[1], heading[0])) + 120.0) if np.linalg.norm(heading) > 1e-3 else 135.0

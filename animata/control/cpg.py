@@ -68,9 +68,11 @@ class CPG:
         """Eq. (8)."""
         return np.maximum(self.x, 0.0)
 
-    def step(self, g: np.ndarray, b: np.ndarray) -> np.ndarray:
-        """Advance one control period with parameters g, b (rows, n); return the torque signal in (-1, 1)."""
-        x, z, h = self.x, self.z, self.h
+    def step(self, g: np.ndarray, b: np.ndarray, rows: slice = slice(None)) -> np.ndarray:
+        """Advance one control period with parameters g, b (rows, n); return the torque signal in (-1, 1).
+
+        rows: the state rows to advance (a slice: the others are left as they are)."""
+        x, z, h = self.x[rows], self.z[rows], self.h
         for _ in range(self.substeps):
             y = np.maximum(x, 0.0)
             inh = self._inhibition(y)

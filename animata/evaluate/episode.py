@@ -97,16 +97,21 @@ class Simulator:
         # A fixed asymmetric start breaks the symmetry between the two antagonist groups.
         self.cpg_x0 = np.where(np.arange(world.n_dof) % 2 == 0, 0.1, 0.0)
 
-    # -- pieces of one control period, each over all rows ------------------------------------
-    def _lights(self, static: np.ndarray) -> np.ndarray:
-        """(nsim, ncre, n_lights, 5): static lights plus the other creatures as negative lights."""
-        w = self.world
+    # -- pieces of one control period, each over the rows of a part (default: all) -------------
+    def _part(self, part: Part | None) -> Part:
+        return part if part is not None else split(self.nsim, self.world.n_creatures, 1)[0]
+
+    def _lights(self, static: np.ndarray, part: Part | None = None) -> np.ndarray:
+        """(n, ncre, n_lights, 5): static lights plus the other creatures as negative lights.
+
+        static: (n, n_lights, 5), the part's own rows."""
+        w, p = self.world, self._part(part)
         n = w.n_creatures
-        lights = np.broadcast_to(static[:, None], (self.nsim, n) + static.shape[1:])
+        lights = np.broadcast_to(static[:, None], (p.n, n) + static.shape[1:])
         if n == 1:
             return lights
-        pos = self.xpos[:, w.root_body]  # (nsim, ncre, 3)
-        others = np.empty((self.nsim, n, n - 1, 5))
+        pos = self.xpos[p.sims][:, w.root_body]  # (n, ncre, 3)
+        others = np.empty((p.n, n, n - 1, 5))
         for k in range(n):  # n is the creature count, not the population: a handful
             idx = [j for j in range(n) if j != k]
             others[:, k, :, :3] = pos[:, idx]
@@ -114,14 +119,16 @@ class Simulator:
         others[..., 4] = w.scenario.perceive_radius * w.creature.length_m
         return np.concatenate([lights, others], axis=2)
 
-    def sense(self, static_lights: np.ndarray):
-        """Sensor readings (rows, 3 * nsens) and the sensor poses used by the fitness."""
-        w = self.world
-        pos = self.site_xpos[:, w.sensor_sites]  # (nsim, ncre, nsens, 3)
-        mat = self.site_xmat[:, w.sensor_sites]  # (nsim, ncre, nsens, 9), row-major
+    def sense(self, static_lights: np.ndarray, part: Part | None = None):
+        """Sensor readings (n, ncre, nsens, 3) and the sensor poses used by the fitness.
+
+        static_lights: (n, n_lights, 5) for the part's simulations."""
+        w, p = self.world, self._part(part)
+        pos = self.site_xpos[p.sims][:, w.sensor_sites]  # (n, ncre, nsens, 3)
+        mat = self.site_xmat[p.sims][:, w.sensor_sites]  # (n, ncre, nsens, 9), row-major
         axis = mat[..., [0, 3, 6]]  # site x axis in world coordinates
         up = mat[..., [2, 5, 8]]
-        lights = self._lights(static_lights)[:, :, None]  # (nsim, ncre, 1, nl, 5)
+        lights = self._lights(static_lights, p)[:, :, None]  # (n, ncre, 1, nl, 5)
         s_l = sensors.light_strength(pos, axis, lights)
         s_i = sensors.inclination(up)
         if self.water is not None:
@@ -131,18 +138,23 @@ class Simulator:
         reading = np.stack([s_l, s_i, s_p], axis=-1)  # (nsim, ncre, nsens, 3)
         return reading, pos, axis
 
-    def act(self, weights: list[np.ndarray], reading: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """ANN (eq. 4-5) -> CPG parameters -> CPG (eq. 6-8) -> normalised torques (rows, ndof)."""
-        w, c = self.world, self.cfg.cpg
-        angle = self.qpos[:, w.dof_qpos].reshape(self.rows, -1)
-        omega = self.qvel[:, w.dof_qvel].reshape(self.rows, -1)
+    def act(self, weights: list[np.ndarray], reading: np.ndarray, part: Part | None = None,
+            motor: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """ANN (eq. 4-5) -> CPG parameters -> CPG (eq. 6-8) -> normalised torques (rows, ndof).
+
+        weights, reading (and motor) hold the part's rows only."""
+        w, c, p = self.world, self.cfg.cpg, self._part(part)
+        rows = p.n * w.n_creatures
+        angle = self.qpos[p.sims][:, w.dof_qpos].reshape(rows, -1)
+        omega = self.qvel[p.sims][:, w.dof_qvel].reshape(rows, -1)
         cos_a, om = sensors.joint_inputs(angle, omega, self.cfg.sensors.omega_max)
-        inputs = np.concatenate([reading.reshape(self.rows, -1), cos_a, om], axis=1)
+        inputs = np.concatenate([reading.reshape(rows, -1), cos_a, om], axis=1)
         out = ann.forward(weights, inputs, self.cfg.ann.temperature)
         n = w.n_dof
         g = c.g_max * out[:, :n]
         b = c.b_min + (c.b_max - c.b_min) * out[:, n:]
-        return self.cpg.step(g, b) * self.motor, angle
+        motor = self.motor[p.rows] if motor is None else motor
+        return self.cpg.step(g, b, p.rows) * motor, angle
 
     # -- an episode ---------------------------------------------------------------------------
     def run(self, genomes: np.ndarray, patterns: list[int], steps: int, recorder=None) -> EpisodeResult:
@@ -170,24 +182,65 @@ class Simulator:
         unstable = np.zeros(self.nsim, dtype=bool)
         act_idx = w.actuators
         dt = w.dt
-        for t in range(steps):
-            reading, pos0, axis0 = self.sense(static)
-            torque, angle = self.act(weights, reading)
-            self.ctrl[:, act_idx] = torque.reshape(self.nsim, n_cre, -1)
+        parts = split(self.nsim, n_cre, 2 if self.overlap and recorder is None else 1)
+        # Each part's own rows, as views: the part's arithmetic is the whole batch's, row by row.
+        own = [(static[p.sims], [lw[p.rows] for lw in weights], self.motor[p.rows]) for p in parts]
+
+        def control(i: int, t: int):
+            """Python half of a control period for part i: sensors, ANN, CPG, torques, fluid forces."""
+            p, (st, wts, mot) = parts[i], own[i]
+            reading, pos0, axis0 = self.sense(st, p)
+            torque, angle = self.act(wts, reading, p, mot)
+            sl = p.sims
+            self.ctrl[sl][:, act_idx] = torque.reshape(p.n, n_cre, -1)
             if self.water is not None:
-                self.xfrc[:] = self.water.forces(self.geom_xpos, self.geom_xmat, self.xpos, self.cvel,
-                                                 self.subtree_com, xipos=self.xipos)
+                self.xfrc[sl] = self.water.forces(self.geom_xpos[sl], self.geom_xmat[sl], self.xpos[sl],
+                                                  self.cvel[sl], self.subtree_com[sl], xipos=self.xipos[sl])
             elif self.air is not None:
-                self.air.forces(self.xipos, self.cvel, self.subtree_com, self.xfrc)
+                self.air.forces(self.xipos[sl], self.cvel[sl], self.subtree_com[sl], self.xfrc[sl])
             if recorder is not None:
                 recorder.record(self, t, reading, angle)
+            return reading, pos0, axis0
+
+        def physics(i: int):
+            """C half: MuJoCo steps part i (releases the GIL); returns the ids that raised."""
             try:
-                b.step(nstep=w.substeps, stage=mujoco.mjtStage.mjSTAGE_VEL)
+                b.step(ids=parts[i].ids, nstep=w.substeps, stage=mujoco.mjtStage.mjSTAGE_VEL)
             except mjbatch.SimulationError as e:
-                unstable[e.ids] = True
-            pos1 = self.site_xpos[:, w.sensor_sites]
-            V += fitness_mod.propulsive_velocity(pos0, pos1, axis0, dt)  # eq. (11)
-            L += fitness_mod.light_term(reading[..., 0])  # eq. (12)
+                return e.ids
+            return None
+
+        def account(i: int, pending, failed) -> None:
+            """Fitness terms of the control period that part i has just stepped."""
+            p = parts[i]
+            reading, pos0, axis0 = pending
+            if failed is not None:
+                unstable[failed] = True
+            pos1 = self.site_xpos[p.sims][:, w.sensor_sites]
+            V[p.sims] += fitness_mod.propulsive_velocity(pos0, pos1, axis0, dt)  # eq. (11)
+            L[p.sims] += fitness_mod.light_term(reading[..., 0])  # eq. (12)
+
+        if len(parts) == 1:
+            for t in range(steps):
+                pending = control(0, t)
+                account(0, pending, physics(0))
+        else:
+            # Pipeline: part 0 steps in the background while part 1's controller runs, and so on.
+            # One MuJoCo call at a time (a Batch's calls must not overlap), on all its threads.
+            with ThreadPoolExecutor(1, thread_name_prefix="animata-physics") as pool:
+                pend0 = control(0, 0) if steps else None
+                fut = pool.submit(physics, 0) if steps else None
+                for t in range(steps):
+                    pend1 = control(1, t)
+                    failed0 = fut.result()
+                    fut = pool.submit(physics, 1)
+                    account(0, pend0, failed0)
+                    if t + 1 < steps:
+                        pend0 = control(0, t + 1)
+                    failed1 = fut.result()
+                    if t + 1 < steps:
+                        fut = pool.submit(physics, 0)
+                    account(1, pend1, failed1)
         unstable |= (b.warning[:, _UNSTABLE_WARNINGS, 0] > 0).any(axis=1)
         unstable |= ~np.isfinite(self.qpos).all(axis=1)
         if recorder is not None:

@@ -83,13 +83,15 @@ class World:
             off = self.start_offsets()[k]
             qpos[adr] = pat.start[0] + c * off[0] - s * off[1]
             qpos[adr + 1] = pat.start[1] + s * off[0] + c * off[1]
+            if pat.start_z is not None:
+                qpos[adr + 2] = pat.start_z
             qpos[adr + 3:adr + 7] = quat_mul(yq, self.model.qpos0[adr + 3:adr + 7])
         return qpos
 
     def lights(self, pattern: int) -> np.ndarray:
         """(n_lights, 5) static lights of a pattern: x, y, z, Br, falloff (0: eq. 1 exactly)."""
         ls = self.scenario.all_lights(pattern)
-        return np.array([[*l.pos, l.brightness, 0.0] for l in ls], dtype=np.float64).reshape(-1, 5)
+        return np.array([[*l.pos, l.brightness, l.falloff] for l in ls], dtype=np.float64).reshape(-1, 5)
 
 
 def _add_solid(body, s: Solid, name: str, rgba, friction: float):
@@ -137,6 +139,16 @@ def build_world(scenario: Scenario, creature: CreatureInfo, substeps: int = 0, i
         b = wb.add_body()
         b.name = f"obstacle/{j}"
         _add_solid(b, o, f"obstacle/{j}", [0.75, 0.2, 0.2, 1], scenario.floor_friction)
+    if scenario.has_water:
+        # The free surface, drawn only: no contacts, no mass (the water forces are ours).
+        wg = wb.add_geom()
+        wg.name = "water"
+        wg.type = mujoco.mjtGeom.mjGEOM_BOX
+        wg.size = [scenario.floor_size / 2, scenario.floor_size / 2, 0.002]
+        wg.pos = [0.0, 0.0, scenario.water_surface - 0.002]
+        wg.rgba = [0.2, 0.45, 0.8, 0.35]
+        wg.contype = 0
+        wg.conaffinity = 0
     # Light markers of pattern 0 (the renderers place each pattern's lights themselves).
     for j, l in enumerate(scenario.all_lights(0)):
         s = wb.add_site()

@@ -5,8 +5,10 @@ Fields (all documented in docs/scenarios.md):
   [world]  gravity, air_density, air_viscosity, floor (bool), floor_friction, floor_size,
            water_surface (z of the surface; absent = no water), terrain = [{shape, pos, size, euler}]
   [creatures] count, spacing, perceive_brightness, perceive_radius
-  [[patterns]] name, start = [x, y], yaw_deg, lights = [{pos, brightness}]   (the start patterns of eq. 13)
-  [[obstacles]] shape (box | cylinder | sphere), pos, size, brightness (a negative light at its centre)
+  [[patterns]] name, start = [x, y], start_z, yaw_deg, lights = [{pos, brightness, falloff}]
+               (the start patterns of eq. 13; start_z absent = the creature file's root height)
+  [[obstacles]] shape (box | cylinder | sphere), pos, size, brightness (a negative light at its centre),
+               falloff (m; 0 = eq. 1 exactly, > 0 scales Br by min(1, (falloff / r)^2))
 """
 from __future__ import annotations
 
@@ -23,6 +25,7 @@ from animata.errors import UserError
 class Light:
     pos: tuple[float, float, float]
     brightness: float
+    falloff: float = 0.0  # m; 0 = eq. (1) exactly (no distance term)
 
 
 @dataclass
@@ -31,6 +34,7 @@ class Pattern:
     start: tuple[float, float]
     yaw_deg: float
     lights: list[Light]
+    start_z: float | None = None  # height of the creature's root; None = the creature file's
 
 
 @dataclass
@@ -40,6 +44,7 @@ class Solid:
     size: tuple[float, ...]
     euler_deg: tuple[float, float, float] = (0.0, 0.0, 0.0)
     brightness: float = 0.0  # obstacles: a light at the centre (negative = obstacle)
+    falloff: float = 0.0  # obstacles: distance falloff of that light (m), 0 = none
 
 
 @dataclass
@@ -69,16 +74,16 @@ class Scenario:
     def all_lights(self, pattern: int) -> list[Light]:
         """Pattern lights plus the obstacles' negative lights (static lights only)."""
         out = list(self.patterns[pattern].lights)
-        out += [Light(o.pos, o.brightness) for o in self.obstacles if o.brightness != 0.0]
+        out += [Light(o.pos, o.brightness, o.falloff) for o in self.obstacles if o.brightness != 0.0]
         return out
 
 
 _TOP = {"name", "description", "world", "creatures", "patterns", "obstacles"}
 _WORLD = {"gravity", "air_density", "air_viscosity", "floor", "floor_friction", "floor_size", "water_surface", "terrain"}
 _CREATURES = {"count", "spacing", "perceive_brightness", "perceive_radius"}
-_PATTERN = {"name", "start", "yaw_deg", "lights"}
-_LIGHT = {"pos", "brightness"}
-_SOLID = {"shape", "pos", "size", "euler_deg", "brightness"}
+_PATTERN = {"name", "start", "start_z", "yaw_deg", "lights"}
+_LIGHT = {"pos", "brightness", "falloff"}
+_SOLID = {"shape", "pos", "size", "euler_deg", "brightness", "falloff"}
 _SIZES = {"box": 3, "cylinder": 2, "sphere": 1}
 
 
@@ -109,6 +114,13 @@ def _brightness(v, where: str, src: str) -> float:
     return b
 
 
+def _falloff(v, where: str, src: str) -> float:
+    f = _num(v, where, src)
+    if f < 0:
+        raise UserError(f"{src}: '{where}' must be >= 0 (m), got {f}")
+    return f
+
+
 def _solid(d: dict, where: str, src: str) -> Solid:
     _keys(d, _SOLID, where, src)
     shape = d.get("shape", "box")
@@ -119,7 +131,8 @@ def _solid(d: dict, where: str, src: str) -> Solid:
         raise UserError(f"{src}: '{where}.size' must be positive, got {list(size)}")
     return Solid(shape, _vec(d.get("pos"), 3, f"{where}.pos", src), size,
                  _vec(d.get("euler_deg", [0, 0, 0]), 3, f"{where}.euler_deg", src),
-                 _brightness(d.get("brightness", 0.0), f"{where}.brightness", src))
+                 _brightness(d.get("brightness", 0.0), f"{where}.brightness", src),
+                 _falloff(d.get("falloff", 0.0), f"{where}.falloff", src))
 
 
 def parse(data: dict, src: str) -> Scenario:
@@ -164,10 +177,13 @@ def parse(data: dict, src: str) -> Scenario:
         for j, l in enumerate(p.get("lights", [])):
             _keys(l, _LIGHT, f"{where}.lights[{j}]", src)
             lights.append(Light(_vec(l.get("pos"), 3, f"{where}.lights[{j}].pos", src),
-                                _brightness(l.get("brightness", 1.0), f"{where}.lights[{j}].brightness", src)))
+                                _brightness(l.get("brightness", 1.0), f"{where}.lights[{j}].brightness", src),
+                                _falloff(l.get("falloff", 0.0), f"{where}.lights[{j}].falloff", src)))
+        sz = p.get("start_z")
         sc.patterns.append(Pattern(str(p.get("name", chr(ord("A") + i))),
                                    _vec(p.get("start", [0, 0]), 2, f"{where}.start", src),
-                                   _num(p.get("yaw_deg", 0.0), f"{where}.yaw_deg", src), lights))
+                                   _num(p.get("yaw_deg", 0.0), f"{where}.yaw_deg", src), lights,
+                                   None if sz is None else _num(sz, f"{where}.start_z", src)))
     sc.obstacles = [_solid(o, f"obstacles[{i}]", src) for i, o in enumerate(data.get("obstacles", []))]
     return sc
 

@@ -1,0 +1,91 @@
+"""Small result figures (matplotlib, Agg): top-view paths with the world, and the spine's joint angles."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+
+def _plt():
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    return plt
+
+
+def _draw_world(ax, model, traj):
+    from matplotlib.patches import Rectangle
+    for g in range(model.ngeom):
+        name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, g) or ""
+        if name.startswith("obstacle/") and model.geom_type[g] == mujoco.mjtGeom.mjGEOM_BOX:
+            (x, y, _), (sx, sy, _) = model.geom_pos[g], model.geom_size[g]
+            ax.add_patch(Rectangle((x - sx, y - sy), 2 * sx, 2 * sy, color="firebrick", alpha=0.7, lw=0))
+    wz = traj.meta.get("water_surface_z")
+    if wz is not None and traj.meta.get("scenario") == "shore":
+        ax.axvspan(0.27, 50, color="tab:blue", alpha=0.12, lw=0)  # shoreline of the shore scenario
+        ax.text(0.3, 0.02, "water", transform=ax.get_xaxis_transform(), color="tab:blue", fontsize=8)
+    for l in traj.lights:
+        c = "gold" if l["brightness"] > 0 else "red"
+        ax.plot(l["pos"][0], l["pos"][1], "*", ms=14, color=c, mec="k", mew=0.5)
+
+
+def paths_figure(entries: list[tuple[str, object, object]], path: Path, title: str = "",
+                 xlim=None, ylim=None) -> Path:
+    """Top view of each creature's head path for each (label, model, trajectory); one axis."""
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(6.4, 4.2), dpi=100)
+    styles = ["-", "--", ":", "-."]
+    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    for i, (label, model, traj) in enumerate(entries):
+        if i == 0:
+            _draw_world(ax, model, traj)
+        n = int(traj.meta.get("n_creatures", 1))
+        for k in range(n):
+            b = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, f"c{k}/head")
+            xy = traj.xpos[:, b, :2]
+            ax.plot(xy[:, 0], xy[:, 1], styles[i % 4], color=colors[(k if n > 1 else i) % len(colors)], lw=1.4,
+                    label=label if k == 0 else None)
+            ax.plot(xy[0, 0], xy[0, 1], "o", color="k", ms=3)
+            ax.plot(xy[-1, 0], xy[-1, 1], ">", color=colors[(k if n > 1 else i) % len(colors)], ms=5)
+    ax.set_aspect("equal", adjustable="datalim")
+    if xlim:
+        ax.set_xlim(*xlim)
+    if ylim:
+        ax.set_ylim(*ylim)
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    ax.set_title(title, fontsize=10)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8, loc="best")
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path)
+    plt.close(fig)
+    return path
+
+
+def spine_figure(traj, path: Path, title: str = "", seconds: float = 4.0, skip_s: float = 1.0) -> Path:
+    """The lateral spine hinges spine*_z of creature 0, head (top) to tail, over a few seconds."""
+    from animata.analysis.gait import _spine_lateral
+    plt = _plt()
+    idx = _spine_lateral(list(traj.meta["dof_joints"]))
+    fps = traj.fps
+    a, b = int(skip_s * fps), int((skip_s + seconds) * fps)
+    ang = np.degrees(traj.joint_angle[a:b, 0][:, idx])
+    t = traj.time[a:b]
+    fig, ax = plt.subplots(figsize=(6.4, 3.0), dpi=100)
+    span = max(float(np.abs(ang).max()) * 2.2, 1.0)
+    for j in range(ang.shape[1]):
+        ax.plot(t, ang[:, j] - j * span, lw=1.2)
+        ax.text(t[0], -j * span, f"spine{j + 1}", fontsize=7, ha="right", va="center")
+    ax.set_yticks([])
+    ax.set_xlabel("time (s)")
+    ax.set_title(title or "lateral spine angles, head (top) to tail", fontsize=10)
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path)
+    plt.close(fig)
+    return path

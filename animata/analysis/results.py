@@ -1,0 +1,113 @@
+"""Regenerate the numbers and figures of docs/results.md from the run directories.
+
+    python -m animata.analysis.results [--runs runs] [--img docs/img] [--out runs/results.json]
+
+Expects runs/{ground,water,obstacle,swarm,shore} from `animata evolve NAME --out runs/NAME`;
+missing runs are skipped. Every number is a replay of a run's best genome (animata analyze).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+from animata.analysis.figures import paths_figure, spine_figure
+from animata.analysis.gait import analyze_trajectory
+from animata.analysis.variants import replay_variant
+from animata.cli.analyze import _clean
+from animata.run import is_run_dir
+from animata.world import scenario as scenario_mod
+
+
+def _one(run, pattern, **kw):
+    model, traj, _ = replay_variant(run, pattern, **kw)
+    r = analyze_trajectory(traj, model)
+    r["variant"] = {k: v for k, v in kw.items() if v}
+    return model, traj, r
+
+
+def _summary(r: dict) -> dict:
+    c = r["creatures"]
+    keys = ("gait", "speed_bl_s", "toward_m", "toward_bl", "final_distance_m", "min_distance_m",
+            "heading_error_mean_deg", "heading_error_final_deg", "mean_duty_factor", "touchdowns_hz",
+            "stride_bl_per_cycle", "submerged_fraction", "cost_of_transport", "obstacle_contact_events",
+            "obstacle_contact_frames", "creature_contact_events", "creature_contact_frames")
+    out = {"pattern": r["pattern_name"], "pattern_fitness": r["pattern_fitness"]}
+    out.update({k: c[0].get(k) for k in keys})
+    w = c[0]["body_wave"]
+    out.update({"frequency_hz": w.get("frequency_hz"), "wave": w.get("wave"),
+                "waves_per_body_length": w.get("waves_per_body_length"),
+                "mean_phase_lag_deg": w.get("mean_phase_lag_deg"), "collinearity": w.get("collinearity")})
+    if "swarm" in r:
+        out["swarm"] = r["swarm"]
+    if "media" in c[0]:
+        out["media"] = {m: ({k: g.get(k) for k in ("fraction_of_time", "gait", "speed_bl_s", "mean_duty_factor",
+                                                    "touchdowns_hz")}
+                            | ({"frequency_hz": g["body_wave"]["frequency_hz"], "wave": g["body_wave"]["wave"],
+                                "waves_per_body_length": g["body_wave"]["waves_per_body_length"]}
+                               if g.get("analysed") else {"analysed": False}))
+                        for m, g in c[0]["media"].items()}
+    return out
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--runs", default="runs")
+    ap.add_argument("--img", default="docs/img")
+    ap.add_argument("--out", default="runs/results.json")
+    a = ap.parse_args(argv)
+    runs, img = Path(a.runs), Path(a.img)
+    res: dict = {}
+    t0 = time.time()
+    have = {n: runs / n for n in ("ground", "water", "obstacle", "swarm", "shore") if is_run_dir(runs / n)}
+    for name, run in have.items():
+        n_pat = len(scenario_mod.load(name).patterns)
+        res[name] = {"full": [], "summary": []}
+        replays = []
+        for p in range(n_pat):
+            model, traj, r = _one(run, p)
+            res[name]["full"].append(r)
+            res[name]["summary"].append(_summary(r))
+            replays.append((f"pattern {r['pattern_name']}", model, traj))
+            if name == "shore":
+                paths_figure([(f"pattern {r['pattern_name']}", model, traj)], img / f"shore_{r['pattern_name']}_path.png",
+                             f"shore, pattern {r['pattern_name']}: head path (gen {r['generation']})")
+        _, model, traj = replays[0]
+        if name != "shore":
+            paths_figure(replays, img / f"{name}_paths.png", f"{name}: head paths of the best genome, every start pattern")
+        spine_figure(traj, img / f"{name}_spine.png", f"{name}, pattern {traj.meta['pattern_name']}: lateral spine "
+                     "angles, head (top) to tail")
+    if "obstacle" in have and "ground" in have:
+        cmp = []
+        for p in range(len(scenario_mod.load("obstacle").patterns)):
+            m1, t1, r1 = _one(have["obstacle"], p)
+            m2, t2, r2 = _one(have["ground"], p, scenario="obstacle")
+            cmp.append({"obstacle_trained": _summary(r1), "ground_trained": _summary(r2)})
+            if p == 0:
+                paths_figure([("obstacle-trained", m1, t1), ("ground-trained", m2, t2)], img / "obstacle_vs_ground.png",
+                             "obstacle world, pattern A: obstacle- vs ground-trained genome")
+        res["obstacle_vs_ground"] = cmp
+    if "swarm" in have:
+        cmp = []
+        for p in range(len(scenario_mod.load("swarm").patterns)):
+            rows = {}
+            for label, kw in (("normal", {}), ("zero_optical", {"zero_optical": True}),
+                              ("blind_to_others", {"blind_to_others": True})):
+                m, t, r = _one(have["swarm"], p, **kw)
+                rows[label] = _summary(r)
+                if p == 0:
+                    paths_figure([(label.replace("_", " "), m, t)], img / f"swarm_{label}.png",
+                                 f"swarm, pattern A, {label.replace('_', ' ')}")
+            cmp.append(rows)
+        res["swarm_variants"] = cmp
+    res["seconds"] = time.time() - t0
+    Path(a.out).parent.mkdir(parents=True, exist_ok=True)
+    Path(a.out).write_text(json.dumps(_clean(res), indent=1))
+    print(json.dumps(_clean({k: (v["summary"] if isinstance(v, dict) and "summary" in v else v)
+                             for k, v in res.items()}), indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

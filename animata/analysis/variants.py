@@ -1,0 +1,70 @@
+"""Replay a run's best genome, as the fitness saw it or in a controlled variant.
+
+* ``scenario``: the same genome in another world (e.g. the ground-trained creature placed in the
+  obstacle world). The creature and the controller layout must be the same.
+* ``zero_optical``: every optical sensor reads S_L = 0 (the creature is blind: it sees neither
+  the destination nor obstacles nor other creatures).
+* ``blind_to_others``: the other creatures of a swarm are not perceived (their negative lights
+  have brightness 0); the destination and the obstacles still are.
+"""
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from animata.errors import UserError
+from animata.evaluate.episode import Simulator
+from animata.replay import Recorder, load_run
+from animata.trajectory import Trajectory
+
+
+class _ZeroOptical(Simulator):
+    def sense(self, *args, **kwargs):
+        reading, pos, axis = super().sense(*args, **kwargs)
+        reading = reading.copy()
+        reading[..., 0] = 0.0
+        return reading, pos, axis
+
+
+def replay_variant(run_dir: Path, pattern: int = 0, scenario: str | None = None, zero_optical: bool = False,
+                   blind_to_others: bool = False, steps: int | None = None):
+    """(model, Trajectory, world) of the run's best genome under the requested variant."""
+    from animata.run import world_for
+    from animata.world import scenario as scenario_mod
+    run_dir = Path(run_dir)
+    cfg, best = load_run(run_dir)
+    trained_in = cfg.run.scenario
+    if scenario:
+        scenario_mod.load(scenario)  # unknown: UserError
+        cfg = dataclasses.replace(cfg, run=dataclasses.replace(cfg.run, scenario=scenario))
+    world = world_for(cfg, run_dir)
+    if blind_to_others:
+        world.scenario = dataclasses.replace(world.scenario, perceive_brightness=0.0)
+    n = len(world.scenario.patterns)
+    if not 0 <= pattern < n:
+        raise UserError(f"--pattern must be in [0, {n - 1}] for scenario {world.scenario.name}, got {pattern}")
+    genome = np.asarray(best["genome"], dtype=np.float64)
+    cls = _ZeroOptical if zero_optical else Simulator
+    sim = cls(world, cfg, 1, 1)  # as animata.replay.simulate_genome: the fitness run, bit for bit
+    if genome.size != sim.layout.n_genes:
+        raise UserError(f"the genome of {run_dir} has {genome.size} genes but scenario "
+                        f"{world.scenario.name} needs {sim.layout.n_genes} (a different creature?)")
+    rec = Recorder(world)
+    res = sim.run(genome[None], [pattern], steps or cfg.episode.steps, rec)
+    m = world.model
+    lights = [{"pos": list(map(float, l[:3])), "brightness": float(l[3])} for l in world.lights(pattern)]
+    meta = {"generation": best["generation"], "fitness": best["fitness"], "optimizer": best.get("optimizer", "ga"),
+            "run_dir": str(run_dir), "pattern": pattern, "pattern_name": world.scenario.patterns[pattern].name,
+            "scenario": world.scenario.name, "fps": 1.0 / world.dt,
+            "body_names": [mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_BODY, i) or "world" for i in range(m.nbody)],
+            "n_creatures": world.n_creatures, "creature_length_m": world.creature.length_m,
+            "creature_mass_kg": world.creature.mass_kg, "dof_joints": world.creature.dof_joints,
+            "feet": world.creature.feet, "water_surface_z": world.scenario.water_surface,
+            "pattern_fitness": float((res.V * res.L).sum()), "V": float(res.V.sum()), "L": float(res.L.sum()),
+            "unstable": bool(res.unstable[0]), "zero_optical": zero_optical, "blind_to_others": blind_to_others,
+            "trained_in": trained_in}
+    traj: Trajectory = rec.trajectory(lights, meta)
+    return m, traj, world

@@ -1,0 +1,136 @@
+"""`animata analyze DIR`: replay the best genome of a run and measure its gait (docs/scenarios.md)."""
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("analyze", help="gait metrics of a run's best creature (speed, body wave, duty factors, ...)")
+    p.add_argument("run_dir", metavar="DIR", help="run directory (from 'animata evolve')")
+    p.add_argument("--pattern", type=int, default=0, help="start pattern to replay (default 0)")
+    p.add_argument("--all-patterns", action="store_true", help="analyse every start pattern")
+    p.add_argument("--scenario", metavar="NAME", help="replay the genome in another scenario (same creature)")
+    p.add_argument("--zero-optical", action="store_true", help="optical sensors read S_L = 0 (blind creature)")
+    p.add_argument("--blind-to-others", action="store_true",
+                   help="other creatures are not perceived (their negative lights have brightness 0)")
+    p.add_argument("--steps", type=int, help="episode length in control steps (default: the run's)")
+    p.add_argument("--skip", type=float, default=1.0, metavar="S",
+                   help="seconds of start-up left out of the gait metrics (default 1)")
+    p.add_argument("--save", metavar="NPZ", help="also save the replayed trajectory")
+    p.add_argument("--json", action="store_true", help="print JSON")
+    p.set_defaults(func=run)
+
+
+def analyze_run(run_dir, pattern: int = 0, scenario: str | None = None, zero_optical: bool = False,
+                blind_to_others: bool = False, steps: int | None = None, skip_s: float = 1.0, save=None) -> dict:
+    from animata.analysis.gait import analyze_trajectory
+    from animata.analysis.variants import replay_variant
+    model, traj, _ = replay_variant(Path(run_dir), pattern, scenario, zero_optical, blind_to_others, steps)
+    if save:
+        traj.save(save)
+    out = analyze_trajectory(traj, model, skip_s=skip_s)
+    out.update({"run_dir": str(run_dir), "trained_in": traj.meta.get("trained_in"),
+                "zero_optical": zero_optical, "blind_to_others": blind_to_others})
+    return out
+
+
+def _clean(x):
+    if isinstance(x, float):
+        return x if math.isfinite(x) else None
+    if isinstance(x, dict):
+        return {k: _clean(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_clean(v) for v in x]
+    if hasattr(x, "item"):
+        return _clean(x.item())
+    return x
+
+
+def _f(v, fmt=".3g", unit=""):
+    return "n/a" if v is None or (isinstance(v, float) and not math.isfinite(v)) else f"{v:{fmt}}{unit}"
+
+
+def _gait_lines(c: dict, indent: str = "  ") -> list[str]:
+    w = c.get("body_wave", {})
+    lags = ", ".join(f"{l:.0f}" for l in w.get("phase_lag_deg", []))
+    duty = ", ".join(f"{k} {v:.2f}" for k, v in c.get("duty_factor", {}).items())
+    lines = [
+        f"{indent}gait               {c.get('gait')}",
+        f"{indent}speed              {_f(c.get('speed_bl_s'))} body lengths/s ({_f(c.get('speed_m_s'))} m/s),"
+        f" straightness {_f(c.get('straightness'), '.2f')}",
+    ]
+    if "toward_m" in c:
+        lines.append(f"{indent}toward destination {_f(c['toward_m'], '.3f')} m = {_f(c['toward_bl'], '.2f')} body lengths"
+                     f" (distance {_f(c['start_distance_m'], '.2f')} -> {_f(c['final_distance_m'], '.2f')} m)")
+    if "heading_error_mean_deg" in c:
+        lines.append(f"{indent}heading error      mean {_f(c['heading_error_mean_deg'], '.0f')} deg,"
+                     f" final {_f(c['heading_error_final_deg'], '.0f')} deg")
+    lines += [
+        f"{indent}body frequency     {_f(w.get('frequency_hz'), '.2f')} Hz (peak shared by"
+        f" {_f(100 * w['shared_by'] if w.get('shared_by') is not None else None, '.0f')}% of spine joints),"
+        f" stride {_f(c.get('stride_bl_per_cycle'), '.3f')} BL/cycle",
+        f"{indent}body wave          {w.get('wave')}: {_f(w.get('waves_per_body_length'), '.2f')} waves/body length,"
+        f" collinearity {_f(w.get('collinearity'), '.2f')}",
+        f"{indent}spine lags (deg)   [{lags}] (positive: head leads)",
+        f"{indent}duty factors       {duty} (touchdowns {_f(c.get('touchdowns_hz'), '.2f')}/s per foot)",
+        f"{indent}under water        {_f(100 * c.get('submerged_fraction', 0), '.0f')}% of frames (head S_P = 1)",
+    ]
+    if "cost_of_transport" in c:
+        lines.append(f"{indent}cost of transport  {_f(c['cost_of_transport'])}")
+    if "obstacle_contact_events" in c:
+        lines.append(f"{indent}contacts           obstacles {c['obstacle_contact_events']} events /"
+                     f" {c['obstacle_contact_frames']} frames; creatures {c['creature_contact_events']} events /"
+                     f" {c['creature_contact_frames']} frames")
+    return lines
+
+
+def text_report(r: dict) -> str:
+    head = (f"{r['run_dir']}: scenario {r['scenario']}, pattern {r['pattern']} ({r['pattern_name']}),"
+            f" generation {r['generation']}, fitness {_f(r['fitness'], '.5g')}")
+    lines = [head]
+    if r.get("trained_in") and r["trained_in"] != r["scenario"]:
+        lines.append(f"(genome trained in {r['trained_in']})")
+    if r.get("zero_optical"):
+        lines.append("(optical sensors zeroed)")
+    if r.get("blind_to_others"):
+        lines.append("(other creatures not perceived)")
+    for c in r["creatures"]:
+        lines.append(f"creature {c['creature']}:")
+        lines += _gait_lines(c)
+        for medium, g in c.get("media", {}).items():
+            if g.get("analysed"):
+                lines.append(f"  in the {medium} ({100 * g['fraction_of_time']:.0f}% of the time; frames {g['frames']}):")
+                lines += _gait_lines(g, "    ")
+            else:
+                lines.append(f"  in the {medium}: {100 * g['fraction_of_time']:.0f}% of the time (too short to analyse)")
+    if "swarm" in r:
+        s = r["swarm"]
+        lines.append(f"swarm: creature-creature contact events {s['creature_contact_events_total']}"
+                     f" (frames {s['creature_contact_frames_total']}, each contact counted for both creatures),"
+                     f" mean toward destination {s['mean_toward_bl']:.2f} BL, gaits {s['gaits']}")
+    return "\n".join(lines)
+
+
+def run(args) -> int:
+    from animata.errors import UserError
+    if args.steps is not None and args.steps < 10:
+        raise UserError(f"--steps must be >= 10, got {args.steps}")
+    if args.all_patterns:
+        from animata.run import world_for
+        from animata.replay import load_run
+        from animata.world import scenario as scenario_mod
+        cfg, _ = load_run(Path(args.run_dir))
+        n = len(scenario_mod.load(args.scenario or cfg.run.scenario).patterns)
+        patterns = list(range(n))
+    else:
+        patterns = [args.pattern]
+    results = [analyze_run(args.run_dir, p, args.scenario, args.zero_optical, args.blind_to_others, args.steps,
+                           args.skip, args.save if len(patterns) == 1 else None) for p in patterns]
+    if args.json:
+        data = _clean(results if args.all_patterns else results[0])
+        print(json.dumps(data, indent=2))
+    else:
+        print("\n\n".join(text_report(r) for r in results))
+    return 0

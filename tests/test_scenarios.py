@@ -1,0 +1,182 @@
+"""The built-in scenarios: geometry as documented, S_P at known depths, finite and reproducible episodes."""
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+import pytest
+
+from animata import config
+from animata.creature.loader import load_creature
+from animata.errors import UserError
+from animata.evaluate.episode import Simulator
+from animata.replay import simulate_genome
+from animata.world import scenario as scenario_mod
+from animata.world.builder import build_world
+
+NAMES = scenario_mod.builtin_names()
+STEPS = 30
+
+
+@pytest.fixture(scope="module")
+def creature():
+    return load_creature(None)
+
+
+def _cfg(name, steps=STEPS):
+    return config.build("quick", overrides={"run": {"scenario": name}, "episode": {"steps": steps}})
+
+
+def _world(name, creature):
+    return build_world(scenario_mod.load(name), creature)
+
+
+def _genomes(world, cfg, n, seed=0):
+    from animata.evaluate.episode import layout_for
+    return np.random.default_rng(seed).uniform(-1, 1, (n, layout_for(world, cfg).n_genes))
+
+
+def test_the_papers_experiments_and_the_shore_are_built_in():
+    assert {"ground", "water", "obstacle", "swarm", "shore"} <= set(NAMES)
+
+
+def test_cli_lists_every_scenario(capsys):
+    from animata.cli.main import main
+    assert main(["scenarios", "--json"]) == 0
+    import json
+    rows = {r["name"]: r for r in json.loads(capsys.readouterr().out)}
+    assert set(rows) == set(NAMES)
+    assert rows["water"]["water"] and rows["shore"]["water"] and not rows["ground"]["water"]
+    assert rows["obstacle"]["obstacles"] >= 1
+    assert rows["swarm"]["creatures"] >= 4
+
+
+def test_water_world_has_a_visual_surface_without_contacts(creature):
+    w = _world("water", creature)
+    g = mujoco.mj_name2id(w.model, mujoco.mjtObj.mjOBJ_GEOM, "water")
+    assert g >= 0
+    assert w.model.geom_contype[g] == 0 and w.model.geom_conaffinity[g] == 0
+    assert w.model.geom_pos[g][2] + w.model.geom_size[g][2] == pytest.approx(w.scenario.water_surface)
+    assert w.model.opt.density == 0.0 and w.model.opt.viscosity == 0.0  # no MuJoCo fluid anywhere
+    assert mujoco.mj_name2id(_world("ground", creature).model, mujoco.mjtObj.mjOBJ_GEOM, "water") == -1
+
+
+def _sense_at(world, cfg, qpos):
+    sim = Simulator(world, cfg, 1, 1)
+    sim.qpos[:] = qpos[None]
+    sim.qvel[:] = 0
+    sim.batch.forward(stage=mujoco.mjtStage.mjSTAGE_VEL)
+    reading, pos, _ = sim.sense(world.lights(0)[None])
+    return reading[0, 0], pos[0, 0]  # (nsens, 3), (nsens, 3)
+
+
+@pytest.mark.parametrize("depth", [-0.3, -0.05, 0.05, 0.5, 1.5])
+def test_pressure_sensor_at_known_depths(creature, depth):
+    """S_P (eq. 3, threshold 0 Pa) is 1 exactly when the sensor is below the surface."""
+    w = _world("water", creature)
+    cfg = _cfg("water")
+    qpos = w.initial_qpos(2)  # pattern C: level, facing +x
+    surface = w.scenario.water_surface
+    # put the sensors (both at the same height on the level head) at the given depth
+    reading, pos = _sense_at(w, cfg, qpos)
+    qpos[w.root_qpos[0] + 2] += (surface - depth) - pos[0, 2]
+    reading, pos = _sense_at(w, cfg, qpos)
+    assert pos[:, 2] == pytest.approx(surface - depth, abs=1e-6)
+    assert np.all(reading[:, 2] == (1.0 if depth > 0 else 0.0))
+
+
+def test_start_poses_match_the_scenario_designs(creature):
+    cfg = _cfg("water")
+    # water: the whole creature starts under water, far from the floor
+    w = _world("water", creature)
+    for p in range(len(w.scenario.patterns)):
+        d = mujoco.MjData(w.model)
+        d.qpos[:] = w.initial_qpos(p)
+        mujoco.mj_forward(w.model, d)
+        z = d.xpos[w.creature_bodies[0]][:, 2]
+        assert z.max() < w.scenario.water_surface - 0.5 and z.min() > 0.5
+    # shore: pattern A starts dry on land (S_P = 0), pattern B in the water (S_P = 1)
+    s = _world("shore", creature)
+    ra, pa = _sense_at(s, cfg, s.initial_qpos(0))
+    rb, pb = _sense_at(s, cfg, s.initial_qpos(1))
+    assert np.all(ra[:, 2] == 0) and np.all(rb[:, 2] == 1)
+    assert pa[:, 2].min() > s.scenario.water_surface and pb[:, 2].max() < s.scenario.water_surface
+    # obstacle: the wall lies between every start and the destination
+    o = scenario_mod.load("obstacle")
+    ob = o.obstacles[0]
+    assert ob.brightness < 0
+    for pat in o.patterns:
+        goal = np.array(pat.lights[0].pos[:2])
+        start = np.array(pat.start)
+        tt = (ob.pos[0] - start[0]) / (goal[0] - start[0])
+        y_at_wall = start[1] + tt * (goal[1] - start[1])
+        assert 0 < tt < 1 and abs(y_at_wall - ob.pos[1]) < ob.size[1]
+    # swarm: at least 4 creatures, perceived as negative lights, none overlapping at the start
+    sw = _world("swarm", creature)
+    assert sw.n_creatures >= 4 and sw.scenario.perceive_brightness < 0
+    d = mujoco.MjData(sw.model)
+    d.qpos[:] = sw.initial_qpos(0)
+    mujoco.mj_forward(sw.model, d)
+    owner = np.full(sw.model.ngeom, -1)
+    for k, gs in enumerate(sw.creature_geoms):
+        owner[gs] = k
+    assert not any(owner[c.geom1] >= 0 and owner[c.geom2] >= 0 and owner[c.geom1] != owner[c.geom2]
+                   for c in d.contact[: d.ncon])
+
+
+def test_swarm_creatures_see_each_other_as_negative_lights(creature):
+    w = _world("swarm", creature)
+    sim = Simulator(w, _cfg("swarm"), 1, 1)
+    sim.qpos[:] = w.initial_qpos(0)[None]
+    sim.batch.forward(stage=mujoco.mjtStage.mjSTAGE_VEL)
+    lights = sim._lights(w.lights(0)[None])  # (1, ncre, n_static + ncre - 1, 5)
+    n = w.n_creatures
+    assert lights.shape[2] == len(w.lights(0)) + n - 1
+    others = lights[0, :, len(w.lights(0)):]
+    assert np.all(others[..., 3] == w.scenario.perceive_brightness)
+    assert np.allclose(others[..., 4], w.scenario.perceive_radius * w.creature.length_m)
+    root = sim.xpos[0, w.root_body]
+    assert np.allclose(others[0, :, :3], root[1:])  # creature 0 sees creatures 1..n-1 at their heads
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_scenario_loads_and_steps_with_finite_state(name, creature):
+    w = _world(name, creature)
+    cfg = _cfg(name)
+    pats = list(range(len(w.scenario.patterns)))
+    g = _genomes(w, cfg, 2)
+    sim = Simulator(w, cfg, len(g) * len(pats), 1)
+    res = sim.run(g, pats, STEPS)
+    assert np.isfinite(res.fitness).all() and not res.unstable.any()
+    assert np.isfinite(sim.qpos).all() and np.isfinite(sim.qvel).all()
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_contract_same_seed_same_trajectory_finite_observations(name, creature):
+    """Every listed scenario: a replay is bit-for-bit repeatable and its observations are in range."""
+    w = _world(name, creature)
+    cfg = _cfg(name)
+    genome = _genomes(w, cfg, 1, seed=3)[0]
+    t1, r1 = simulate_genome(w, cfg, genome, 0, STEPS)
+    t2, r2 = simulate_genome(_world(name, creature), cfg, genome, 0, STEPS)
+    for f in ("qpos", "xpos", "ctrl", "cpg", "sensors", "contacts"):
+        a, b = getattr(t1, f), getattr(t2, f)
+        assert np.array_equal(a, b), f
+        assert np.isfinite(a).all(), f
+    assert r1.fitness[0] == r2.fitness[0] and np.isfinite(r1.fitness[0])
+    s = t1.sensors
+    assert (np.abs(s[..., 0]) <= 1).all() and (np.abs(s[..., 1]) <= 1).all()
+    assert set(np.unique(s[..., 2])) <= {0.0, 1.0}
+    assert (np.abs(t1.ctrl) <= 1 + 1e-12).all()
+    assert t1.creature_contacts.shape == (STEPS + 1, w.n_creatures)
+
+
+def test_scenario_toml_validation_of_the_new_fields():
+    base = {"name": "x", "patterns": [{"start_z": 1.0, "lights": [{"pos": [1, 0, 0], "falloff": 0.5}]}],
+            "obstacles": [{"shape": "box", "pos": [1, 0, 0], "size": [1, 1, 1], "brightness": -1, "falloff": 2.0}]}
+    sc = scenario_mod.parse(base, "t")
+    assert sc.patterns[0].start_z == 1.0 and sc.patterns[0].lights[0].falloff == 0.5
+    assert [l.falloff for l in sc.all_lights(0)] == [0.5, 2.0]
+    with pytest.raises(UserError, match="falloff"):
+        scenario_mod.parse({"name": "x", "patterns": [{"lights": [{"pos": [1, 0, 0], "falloff": -1}]}]}, "t")
+    with pytest.raises(UserError, match="start_z"):
+        scenario_mod.parse({"name": "x", "patterns": [{"start_z": "deep"}]}, "t")

@@ -68,25 +68,66 @@ def is_run_dir(d: Path) -> bool:
     return (d / "config.toml").is_file() and (d / "best.json").is_file()
 
 
-def prepare_dir(out: Path, resume: bool, force: bool) -> None:
+def _nearest_existing(p: Path) -> Path:
+    p = Path(os.path.abspath(p))
+    while not p.exists() and p != p.parent:
+        p = p.parent
+    return p
+
+
+def _probe_writable(d: Path) -> None:
+    """Create and delete a temporary file in d (access() says yes to root even on read-only mounts)."""
+    import tempfile
+    try:
+        with tempfile.TemporaryFile(dir=d):
+            pass
+    except OSError as e:
+        raise OSError(e.errno, e.strerror) from None
+
+
+def check_dir(out: Path, resume: bool, force: bool) -> None:
+    """Refuse an unusable output directory before anything is written (UserError, one line)."""
+    out = Path(out)
+    if resume and force:
+        raise UserError("--resume and --force contradict each other; choose one")
+    if out.exists() and not out.is_dir():
+        raise UserError(f"output path {out} exists and is not a directory")
     if resume:
         if not (out / "checkpoint.json").is_file():
             raise UserError(f"{out}: nothing to resume (no checkpoint.json); run without --resume")
-        return
-    if out.exists() and not out.is_dir():
-        raise UserError(f"output path {out} exists and is not a directory")
-    if out.is_dir() and any((out / m).exists() for m in RUN_MARKERS) and not force:
-        raise UserError(f"{out} already holds a run; use --resume to continue it or --force to overwrite it")
+        target = out
+    elif out.is_dir():
+        if any((out / m).exists() for m in RUN_MARKERS) and not force:
+            raise UserError(f"{out} already holds a run; use --resume to continue it or --force to overwrite it")
+        target = out
+    else:
+        target = _nearest_existing(out)
+        if not target.is_dir():
+            raise UserError(f"output directory {out} cannot be created: {target} is not a directory")
+    try:
+        _probe_writable(target)
+    except OSError as e:
+        where = "" if target == out else f"cannot create files in {target}: "
+        raise UserError(f"output directory {out} is not writable ({where}{e.strerror})") from None
+
+
+def init_dir(out: Path, force: bool) -> None:
+    """Create the run directory; with --force, remove the previous run's files (only those)."""
     try:
         out.mkdir(parents=True, exist_ok=True)
-        probe = out / f".write-test-{os.getpid()}"
-        probe.write_text("")
-        probe.unlink()
     except OSError as e:
-        raise UserError(f"output directory {out} is not writable ({e.strerror})") from None
+        raise UserError(f"output directory {out} cannot be created ({e.strerror})") from None
     if force:
-        for m in RUN_MARKERS + ("checkpoint.npz", "creature.xml"):
+        from animata.storage import NEXT_NPZ
+        for m in RUN_MARKERS + ("checkpoint.npz", NEXT_NPZ, "creature.xml"):
             (out / m).unlink(missing_ok=True)
+
+
+def prepare_dir(out: Path, resume: bool, force: bool) -> None:
+    """check_dir, then (for a new run) init_dir."""
+    check_dir(out, resume, force)
+    if not resume:
+        init_dir(Path(out), force)
 
 
 def _stats(f: np.ndarray) -> tuple[float, float, float]:
@@ -145,28 +186,117 @@ def _fmt(x: float) -> str:
     return f"{x:.6g}" if math.isfinite(x) else str(x)
 
 
+# run-section keys a resume may change: they do not change the results
+RESUMABLE_KEYS = ("generations", "workers", "engine")
+
+
+def _same(key: str, given, stored) -> bool:
+    if key in ("scenario", "creature") and isinstance(given, str) and isinstance(stored, str):
+        if key == "scenario":
+            return Path(given).stem == Path(stored).stem
+        return (given and stored and Path(given).resolve() == Path(stored).resolve()) or given == stored
+    return given == stored
+
+
+def _resume_config(cfg: Config, out: Path, meta: dict, explicit: dict | None) -> Config:
+    """The run's stored config (it wins), refusing explicit options that contradict it."""
+    stored = config_mod.from_dict(config_mod.read_toml(out / "config.toml"), str(out / "config.toml"))
+    for section, vals in (explicit or {}).items():
+        for key, given in vals.items():
+            if section == "run" and key in RESUMABLE_KEYS:
+                continue
+            have = getattr(getattr(stored, section), key)
+            if isinstance(have, float) and isinstance(given, int):
+                given = float(given)
+            if not _same(key, given, have):
+                raise UserError(f"--resume: {section}.{key} = {given!r} differs from the run's {have!r} "
+                                f"(a resumed run keeps its config.toml; drop the option, or start anew with --force)")
+    if explicit is None:  # a caller's own Config: its generations count, if larger, extends the run
+        stored.run.generations = max(stored.run.generations, cfg.run.generations)
+    elif "generations" in explicit.get("run", {}):  # the command line: only what was asked for
+        stored.run.generations = cfg.run.generations
+    stored.run.workers, stored.run.engine = cfg.run.workers, cfg.run.engine
+    if meta.get("config_sha") != _config_sha(stored):
+        raise UserError(f"{out}: checkpoint belongs to a different configuration than {out / 'config.toml'}; "
+                        "refusing to resume")
+    return stored
+
+
+def _restore_checked(cfg: Config, state: dict, meta: dict, world: World, out: Path):
+    """The optimizer from a checkpoint, or UserError: never a half-restored optimizer."""
+    where = out / "checkpoint.json"
+    kind = str(state.get("optimizer", state.get("name", "")))
+    if kind != cfg.run.optimizer:
+        raise UserError(f"{where}: checkpoint was written by optimizer {kind!r} but the run uses "
+                        f"{cfg.run.optimizer!r}; refusing to resume")
+    try:
+        opt = restore_optimizer(cfg, state)
+        n_genes = layout_for(world, cfg).n_genes
+        pop = np.asarray(opt.ask())
+    except UserError as e:
+        raise UserError(f"{where}: {e}") from None
+    except (KeyError, ValueError, TypeError, IndexError, AttributeError) as e:
+        raise UserError(f"{where}: checkpoint state is incomplete or inconsistent "
+                        f"({type(e).__name__}: {e}); refusing to resume") from None
+    if pop.shape != (cfg.ga.population, n_genes) or not np.isfinite(pop).all():
+        raise UserError(f"{where}: checkpoint population has shape {pop.shape}, the run needs "
+                        f"({cfg.ga.population}, {n_genes}) finite genes; refusing to resume")
+    if opt.generation != meta.get("generation") or not 0 <= opt.generation <= 10**9:
+        raise UserError(f"{where}: checkpoint generation {opt.generation} does not match its "
+                        f"metadata ({meta.get('generation')!r}); refusing to resume")
+    return opt
+
+
+def _resume_records(meta: dict, out: Path, generation: int) -> tuple[list[dict], dict | None]:
+    """History rows and best record as they were at the checkpoint."""
+    try:
+        history = [{k: str(r[k]) for k in HISTORY_COLUMNS} for r in meta["history"]]
+        best = json.loads(meta["best"]) if meta["best"] else None
+    except (KeyError, TypeError, ValueError) as e:
+        raise UserError(f"{out / 'checkpoint.json'}: checkpoint lacks its history/best record "
+                        f"({type(e).__name__}: {e}); refusing to resume") from None
+    if [int(r["generation"]) for r in history] != list(range(generation)):
+        raise UserError(f"{out / 'checkpoint.json'}: checkpoint history does not cover generations "
+                        f"0..{generation - 1}; refusing to resume")
+    return history, best
+
+
+def resume_command(cfg: Config, out: Path, stored_generations: int | None = None) -> str:
+    import shlex
+    cmd = f"animata evolve {shlex.quote(cfg.run.scenario)} --out {shlex.quote(str(out))} --resume"
+    if stored_generations is not None and cfg.run.generations != stored_generations:
+        cmd += f" --generations {cfg.run.generations}"
+    return cmd
+
+
 def evolve(cfg: Config, out: Path, resume: bool = False, force: bool = False, progress: bool = True,
-           log=print) -> RunResult:
+           log=print, explicit: dict | None = None) -> RunResult:
+    """Run (or, with resume, continue) the generations loop in `out`.
+
+    Everything that can be refused is checked before the first write: the directory, the
+    checkpoint (format, checksums, configuration, optimizer state), the creature and scenario,
+    the memory estimate. `explicit` holds the options the user gave (section -> key -> value);
+    on resume any that contradicts the stored config is refused.
+    """
     out = Path(out)
-    prepare_dir(out, resume, force)
+    check_dir(out, resume, force)
+    stored_generations = None
     if resume:
         state, meta = load_checkpoint(out)
-        stored = config_mod.from_dict(config_mod.read_toml(out / "config.toml"), str(out / "config.toml"))
-        if cfg.run.generations > stored.run.generations:
-            stored.run.generations = cfg.run.generations  # resuming may extend a run
-        stored.run.workers, stored.run.engine = cfg.run.workers, cfg.run.engine
-        cfg = stored
-        if meta.get("config_sha") != _config_sha(cfg):
-            raise UserError(f"{out}: checkpoint belongs to a different configuration; refusing to resume")
+        cfg = _resume_config(cfg, out, meta, explicit)
+        stored_generations = config_mod.read_toml(out / "config.toml").get("run", {}).get("generations")
     world = world_for(cfg, out if resume else None)
-    if not resume:
+    estimate_memory(cfg, world)
+    if resume:
+        opt = _restore_checked(cfg, state, meta, world, out)
+        history, best = _resume_records(meta, out, opt.generation)
+    else:
+        opt = make_optimizer(cfg, world)
+        history, best = [], None
+        init_dir(out, force)
         if cfg.run.creature:
             atomic_write_text(out / "creature.xml", world.creature.xml)
         atomic_write_text(out / "config.toml", cfg.to_toml())
-    estimate_memory(cfg, world)
-    opt = restore_optimizer(cfg, state) if resume else make_optimizer(cfg, world)
-    history = _read_history(out / "history.csv", opt.generation) if resume else []
-    best = json.loads((out / "best.json").read_text()) if resume and (out / "best.json").exists() else None
     from animata.evaluate.base import make_evaluator
     n_ind = len(opt.ask())
     evaluator = make_evaluator(lambda: world_for(cfg, out), cfg, n_ind)
@@ -176,6 +306,7 @@ def evolve(cfg: Config, out: Path, resume: bool = False, force: bool = False, pr
         bar = tqdm(total=cfg.run.generations, initial=opt.generation, desc="evolve", unit="gen",
                    file=sys.stderr, dynamic_ncols=True)
     interrupted = None
+    intr = None
     try:
         with _Interrupt() as intr:
             while opt.generation < cfg.run.generations:
@@ -197,9 +328,17 @@ def evolve(cfg: Config, out: Path, resume: bool = False, force: bool = False, pr
                             "V": res.V[i].tolist(), "L": res.L[i].tolist(),
                             "genome": genomes[i].tolist(), "n_genes": genomes.shape[1],
                             "scenario": cfg.run.scenario, "optimizer": cfg.run.optimizer}
-                atomic_write_text(out / "history.csv", _history_text(history))
-                atomic_write_text(out / "best.json", json.dumps(best))
-                save_checkpoint(out, opt.state(), {"config_sha": _config_sha(cfg), "generation": opt.generation})
+                best_text = json.dumps(best)
+                try:
+                    atomic_write_text(out / "history.csv", _history_text(history))
+                    atomic_write_text(out / "best.json", best_text)
+                    # the checkpoint carries history and best too: a resume needs nothing else
+                    save_checkpoint(out, opt.state(), {"config_sha": _config_sha(cfg), "generation": opt.generation,
+                                                       "history": [{k: str(v) for k, v in r.items()} for r in history],
+                                                       "best": best_text})
+                except OSError as e:
+                    raise UserError(f"cannot write to {out} ({e.strerror}) after generation {g}; the last "
+                                    f"checkpoint is intact: resume with {resume_command(cfg, out, stored_generations)}") from None
                 if bar is not None:
                     steps = len(genomes) * len(world.scenario.patterns) * cfg.episode.steps
                     bar.set_postfix_str(f"gen {g} best {bmax:.4g} mean {mean:.4g} "
@@ -209,14 +348,14 @@ def evolve(cfg: Config, out: Path, resume: bool = False, force: bool = False, pr
                     interrupted = intr.hit
                     break
     except KeyboardInterrupt:
-        interrupted = "SIGINT"
+        interrupted = (intr.hit if intr is not None else None) or "SIGINT"
     finally:
         if bar is not None:
             bar.close()
         evaluator.close()
     if interrupted:
         log(f"interrupted by {interrupted} after generation {opt.generation}; checkpoint is valid. "
-            f"Resume with: animata evolve {cfg.run.scenario} --out {out} --resume")
+            f"Resume with: {resume_command(cfg, out, stored_generations)}")
     return RunResult(out, opt.generation, opt.best_fitness, interrupted)
 
 
@@ -228,20 +367,78 @@ def _config_sha(cfg: Config) -> str:
     return hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()
 
 
+def memory_estimate(cfg: Config, world: World) -> dict[str, int]:
+    """Bytes a run's evaluation needs, by part, from the compiled model and the controller layout.
+
+    - per thread: one MjData (mujoco.batch keeps one per thread; its nbuffer + arena, as allocated);
+    - per simulation: its state row (mj_stateSize of mjSTATE_INTEGRATION) and the derived fields
+      the loop binds (site/body poses, plus geom poses and velocities when a fluid acts, and the
+      water model's per-geom temporaries);
+    - per controller row (simulation x creature): its copy of the ANN weights, the ANN and CPG
+      activations and the sensor arrays, with numpy temporaries (factor 4);
+    - per individual: the optimizer's population, parents, children and the run loop's copy.
+    Checked against the peak RSS of real evaluations in tests/test_checkpoint.py.
+    """
+    import mujoco
+    m = world.model
+    d = mujoco.MjData(m)
+    f8 = 8
+    threads = cfg.run.workers or (os.cpu_count() or 1)
+    n_pat, n_cre = len(world.scenario.patterns), world.n_creatures
+    nsim = cfg.ga.population * n_pat
+    rows = nsim * n_cre
+    lay = layout_for(world, cfg)
+    state = mujoco.mj_stateSize(m, mujoco.mjtState.mjSTATE_INTEGRATION) * f8
+    bound = (m.nsite * 12 + m.nbody * 3) * f8 + len(mujoco.mjtWarning.__members__) * 2 * 4
+    if world.scenario.has_water or world.scenario.air_density > 0:
+        bound += (m.ngeom * 12 + m.nbody * 12 + m.nbody * 6) * f8
+    if world.scenario.has_water:  # the water model's per-geom buoyancy/drag temporaries
+        bound += m.ngeom * 64 * f8
+    n_lights = max(len(world.scenario.all_lights(p)) for p in range(n_pat)) + n_cre - 1
+    act = lay.n_inputs + lay.hidden + lay.n_outputs + 6 * world.n_dof + world.n_sensors * (n_lights * 5 + 12)
+    row = (lay.n_genes + 4 * act) * f8
+    ind = 4 * lay.n_genes * f8
+    opt = 0
+    if cfg.run.optimizer == "cmaes":
+        from animata.evolve.cmaes import DIAGONAL_ABOVE
+        if cfg.cmaes.diagonal == "false" or (cfg.cmaes.diagonal == "auto" and lay.n_genes <= DIAGONAL_ABOVE):
+            opt = 3 * lay.n_genes ** 2 * f8  # covariance, eigenvectors and a temporary
+    return {"threads": threads * (d.nbuffer + d.narena), "simulations": nsim * (state + bound),
+            "controller": rows * row, "optimizer": cfg.ga.population * ind + opt, "nsim": nsim}
+
+
+def available_memory() -> int | None:
+    """Bytes this process may still allocate: MemAvailable, capped by a cgroup limit if any."""
+    avail = None
+    try:
+        for line in Path("/proc/meminfo").read_text().splitlines():
+            if line.startswith("MemAvailable:"):
+                avail = int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    if avail is None:
+        try:
+            avail = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_AVPHYS_PAGES")
+        except (ValueError, OSError):
+            return None
+    try:
+        lim = Path("/sys/fs/cgroup/memory.max").read_text().strip()
+        cur = int(Path("/sys/fs/cgroup/memory.current").read_text().strip())
+        if lim != "max":
+            avail = min(avail, int(lim) - cur)
+    except (OSError, ValueError):
+        pass
+    return avail
+
+
 def estimate_memory(cfg: Config, world: World, limit_fraction: float = 0.8) -> int:
     """Refuse up front a run whose simulations would not fit in memory; return the estimate (bytes)."""
-    import mujoco
-    per_sim = mujoco.MjData(world.model).nbuffer if hasattr(mujoco.MjData(world.model), "nbuffer") else 0
-    m = world.model
-    per_sim = max(per_sim, 8 * (m.nq + m.nv * 4 + m.nbody * 40 + m.ngeom * 20 + m.nv * m.nv))
-    n = cfg.ga.population * len(world.scenario.patterns)
-    lay = layout_for(world, cfg)
-    est = n * per_sim + n * world.n_creatures * lay.n_genes * 8 * 2
-    try:
-        avail = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_AVPHYS_PAGES")
-    except (ValueError, OSError):
-        return est
-    if est > limit_fraction * avail:
-        raise UserError(f"run would need about {est / 2**30:.1f} GiB for {n} simulations but only "
+    parts = memory_estimate(cfg, world)
+    nsim = parts.pop("nsim")
+    est = sum(parts.values())
+    avail = available_memory()
+    if avail is not None and est > limit_fraction * avail:
+        raise UserError(f"run would need about {est / 2**30:.1f} GiB for {nsim} simulations "
+                        f"({cfg.ga.population} individuals x {len(world.scenario.patterns)} patterns) but only "
                         f"{avail / 2**30:.1f} GiB is available; reduce ga.population or the creature/scenario size")
     return est

@@ -1,8 +1,13 @@
 """Safe files: atomic writes (temp file, fsync, rename), checksummed checkpoints, no pickle.
 
 A checkpoint is two files: checkpoint.npz (arrays) and checkpoint.json (scalars, the sha256 of
-the npz bytes, and the format tag). The json is renamed into place last, so a crash leaves
-either the previous complete checkpoint or the new one.
+the npz bytes, the format tag, and doc_sha256 over its own content). Saving is crash-safe at every instant:
+  1. the new arrays go to checkpoint.next.npz (temp file, fsync, rename);
+  2. checkpoint.json is replaced (temp file, fsync, rename): this is the commit point;
+  3. checkpoint.next.npz is renamed over checkpoint.npz.
+A crash before 2 leaves the old json + old npz; between 2 and 3 the new json + checkpoint.next.npz,
+which load_checkpoint finds by its checksum. Nothing is ever half-loaded: a checkpoint whose
+npz matches no checksum, or whose json is not ours, is refused with one line (UserError).
 """
 from __future__ import annotations
 
@@ -18,12 +23,32 @@ import numpy as np
 from animata.errors import UserError
 
 FORMAT = "animata-checkpoint-1"
+NEXT_NPZ = "checkpoint.next.npz"
+
+
+def _umask() -> int:
+    old = os.umask(0)
+    os.umask(old)
+    return old
+
+
+_MODE = 0o666 & ~_umask()  # what open() would give: mkstemp's 0600 would hide runs from other users
+
+
+def _fsync_dir(d: Path) -> None:
+    dfd = os.open(d, os.O_RDONLY)
+    try:
+        os.fsync(dfd)
+    finally:
+        os.close(dfd)
 
 
 def atomic_write(path: Path, data: bytes) -> None:
+    """Write `data` to `path` so that readers only ever see the old or the whole new content."""
     path = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
+        os.fchmod(fd, _MODE)
         with os.fdopen(fd, "wb") as f:
             f.write(data)
             f.flush()
@@ -33,11 +58,7 @@ def atomic_write(path: Path, data: bytes) -> None:
         if os.path.exists(tmp):
             os.unlink(tmp)
         raise
-    dfd = os.open(path.parent, os.O_RDONLY)
-    try:
-        os.fsync(dfd)
-    finally:
-        os.close(dfd)
+    _fsync_dir(path.parent)
 
 
 def atomic_write_text(path: Path, text: str) -> None:
@@ -46,10 +67,16 @@ def atomic_write_text(path: Path, text: str) -> None:
 
 def _jsonable(v):
     if isinstance(v, np.generic):
-        return v.item()
+        v = v.item()
     if isinstance(v, float) and not np.isfinite(v):
         return repr(v)  # "inf" / "-inf" / "nan": json has no infinities
     return v
+
+
+def _doc_sha(doc: dict) -> str:
+    """Checksum of the json's own content (the npz checksum, state scalars and meta)."""
+    body = {k: doc[k] for k in ("format", "sha256", "state", "meta")}
+    return hashlib.sha256(json.dumps(body, sort_keys=True).encode()).hexdigest()
 
 
 def _unjson(v):
@@ -66,29 +93,50 @@ def save_checkpoint(run_dir: Path, state: dict, meta: dict) -> None:
     blob = buf.getvalue()
     doc = {"format": FORMAT, "sha256": hashlib.sha256(blob).hexdigest(), "state": scalars,
            "meta": {k: _jsonable(v) for k, v in meta.items()}}
-    atomic_write(run_dir / "checkpoint.npz", blob)
-    atomic_write_text(run_dir / "checkpoint.json", json.dumps(doc, indent=1))
+    doc["doc_sha256"] = _doc_sha(doc)
+    text = json.dumps(doc, indent=1)
+    run_dir = Path(run_dir)
+    nxt = run_dir / NEXT_NPZ
+    atomic_write(nxt, blob)
+    atomic_write_text(run_dir / "checkpoint.json", text)  # commit point
+    os.replace(nxt, run_dir / "checkpoint.npz")
+    _fsync_dir(run_dir)
 
 
 def load_checkpoint(run_dir: Path) -> tuple[dict, dict]:
     """(state, meta), or UserError if missing, foreign, tampered or truncated."""
+    run_dir = Path(run_dir)
     jp, npz = run_dir / "checkpoint.json", run_dir / "checkpoint.npz"
-    if not jp.is_file() or not npz.is_file():
-        raise UserError(f"{run_dir}: no checkpoint to resume (checkpoint.json/.npz missing)")
+    if not jp.is_file():
+        raise UserError(f"{run_dir}: no checkpoint to resume (checkpoint.json missing)")
     try:
-        doc = json.loads(jp.read_text())
+        doc = json.loads(jp.read_bytes())
     except (ValueError, UnicodeDecodeError):
-        raise UserError(f"{jp}: checkpoint is not valid JSON; refusing to resume") from None
+        raise UserError(f"{jp}: checkpoint is not valid JSON (truncated or corrupt); refusing to resume") from None
     if not isinstance(doc, dict) or doc.get("format") != FORMAT:
-        raise UserError(f"{jp}: not an animata checkpoint (format {doc.get('format') if isinstance(doc, dict) else None!r})")
-    blob = npz.read_bytes()
-    if hashlib.sha256(blob).hexdigest() != doc.get("sha256"):
-        raise UserError(f"{npz}: checksum mismatch (corrupt or modified checkpoint); refusing to resume")
+        fmt = doc.get("format") if isinstance(doc, dict) else None
+        raise UserError(f"{jp}: not an animata checkpoint (format {fmt!r}, expected {FORMAT!r}); refusing to resume")
+    sha = doc.get("sha256")
+    if not isinstance(sha, str) or not isinstance(doc.get("state"), dict) or not isinstance(doc.get("meta"), dict):
+        raise UserError(f"{jp}: checkpoint is incomplete (sha256, state or meta missing); refusing to resume")
+    if doc.get("doc_sha256") != _doc_sha(doc):
+        raise UserError(f"{jp}: checksum mismatch (the checkpoint's JSON was modified); refusing to resume")
+    blob = None
+    for cand in (npz, run_dir / NEXT_NPZ):  # the second only after a crash inside save_checkpoint
+        if cand.is_file():
+            b = cand.read_bytes()
+            if hashlib.sha256(b).hexdigest() == sha:
+                blob, npz = b, cand
+                break
+    if blob is None:
+        if not npz.is_file():
+            raise UserError(f"{run_dir}: no checkpoint to resume (checkpoint.npz missing)")
+        raise UserError(f"{npz}: checksum mismatch (corrupt, truncated or modified checkpoint); refusing to resume")
     try:
         with np.load(io.BytesIO(blob), allow_pickle=False) as z:
             state = {k: z[k] for k in z.files}
     except Exception as e:  # a checksummed file that still fails to parse
-        raise UserError(f"{npz}: unreadable checkpoint ({e})") from None
-    state.update({k: _unjson(v) for k, v in doc.get("state", {}).items()})
-    meta = {k: _unjson(v) for k, v in doc.get("meta", {}).items()}
+        raise UserError(f"{npz}: unreadable checkpoint ({type(e).__name__}: {e})".replace("\n", " ")) from None
+    state.update({k: _unjson(v) for k, v in doc["state"].items()})
+    meta = {k: _unjson(v) for k, v in doc["meta"].items()}
     return state, meta

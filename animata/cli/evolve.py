@@ -10,7 +10,7 @@ from animata.errors import UserError
 def add_parser(sub) -> None:
     p = sub.add_parser("evolve", help="evolve a creature in a scenario and render the best")
     p.add_argument("scenario", help="scenario name (see 'animata scenarios') or a scenario .toml file")
-    p.add_argument("--preset", default="paper", help="paper (Tables 4-5) or quick (a few minutes)")
+    p.add_argument("--preset", help="paper (Tables 4-5, the default) or quick (a few minutes)")
     p.add_argument("--config", metavar="TOML", help="config file (sections as in a run's config.toml)")
     p.add_argument("--population", type=int)
     p.add_argument("--generations", type=int)
@@ -49,7 +49,14 @@ def run(args) -> int:
     if args.resume and args.force:
         raise UserError("--resume and --force contradict each other; choose one")
     scenario_mod.load(args.scenario)  # unknown scenario: refuse before anything is written
-    cfg = config.build(args.preset, args.config, overrides_from(args))
+    overrides = overrides_from(args)
+    cfg = config.build(args.preset or "paper", args.config, overrides)
+    # what the user asked for explicitly: on --resume, anything that contradicts the run is refused
+    explicit: dict = {}
+    for part in ((config.PRESETS.get(args.preset, {}) if args.preset else {}),
+                 (config.read_toml(args.config) if args.config else {}), overrides):
+        for section, vals in part.items():
+            explicit.setdefault(section, {}).update(vals)
     if cfg.run.engine == "ray" and args.address:
         import os
         os.environ["ANIMATA_RAY_ADDRESS"] = args.address
@@ -59,10 +66,11 @@ def run(args) -> int:
     out = Path(args.out or f"runs/{Path(args.scenario).stem}")
     from animata.run import evolve
     res = evolve(cfg, out, resume=args.resume, force=args.force, progress=not args.no_progress,
-                 log=lambda s: print(s, file=sys.stderr))
+                 log=lambda s: print(s, file=sys.stderr), explicit=explicit)
     print(f"best fitness {res.best_fitness:.6g} after {res.generations} generations -> {out}")
     if res.interrupted:
-        return 130
+        import signal
+        return 128 + int(getattr(signal, res.interrupted, signal.SIGINT))  # 130 SIGINT, 143 SIGTERM
     if not args.no_render:
         try:
             from animata.cli.render import render_run

@@ -1,0 +1,268 @@
+"""Bad input is refused with ONE line naming the problem, exit code 2, no traceback, and nothing
+written: every case runs a real `animata` process against a copy of an existing run directory
+(with --force where that would otherwise be allowed to overwrite it) and checks that the copy is
+byte-identical afterwards.
+
+`python tests/test_bad_input.py` prints the table of cases and their messages (docs/robustness.md).
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import re
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+ANIMATA = [sys.executable, "-m", "animata"]
+SNAKE = ROOT / "examples" / "creatures" / "snake.xml"
+SMALL = ["--population", "4", "--steps", "20", "--generations", "2", "--seed", "3", "--workers", "1",
+         "--no-render", "--no-progress"]
+
+
+def animata(*args, cwd=None, timeout=120) -> subprocess.CompletedProcess:
+    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    return subprocess.run([*ANIMATA, *map(str, args)], capture_output=True, text=True, cwd=cwd,
+                          timeout=timeout, env=env)
+
+
+def snapshot(d: Path) -> dict[str, str]:
+    """name -> sha256 of every file under d (names included: a new or removed file shows)."""
+    return {str(p.relative_to(d)): hashlib.sha256(p.read_bytes()).hexdigest()
+            for p in sorted(d.rglob("*")) if p.is_file()}
+
+
+@pytest.fixture(scope="session")
+def base_run(tmp_path_factory) -> Path:
+    """One small finished run, made once; tests work on copies."""
+    d = tmp_path_factory.mktemp("base") / "run"
+    r = animata("evolve", "ground", *SMALL, "--out", d)
+    assert r.returncode == 0, r.stderr
+    return d
+
+
+# -- the inputs ----------------------------------------------------------------------------
+def _files(t: Path) -> dict[str, Path]:
+    """Bad files of every kind, written into t."""
+    f = {}
+
+    def w(name: str, text: str) -> None:
+        f[name] = t / name
+        f[name].write_text(text)
+    w("unknown_key.toml", "[ga]\npopsize = 10\n")
+    w("unknown_section.toml", "[genetics]\npopulation = 10\n")
+    w("wrong_type.toml", '[ga]\npopulation = "many"\n')
+    w("pm_high.toml", "[ga]\nmutation_rate = 1.5\n")
+    w("pc_low.toml", "[ga]\ncrossover_rate = -0.1\n")
+    w("malformed.toml", "[ga\npopulation = 10\n")
+    w("bad_integrator.toml", '[episode]\nintegrator = "leapfrog"\n')
+    w("bright_scenario.toml", 'name = "bright"\n[[patterns]]\nlights = [{ pos = [1.0, 0.0, 0.1], brightness = 2.0 }]\n')
+    w("malformed_scenario.toml", 'name = "broken"\n[[patterns]\nlights = []\n')
+    w("nopattern_scenario.toml", 'name = "empty"\n')
+    w("scenario_key.toml", 'name = "k"\n[world]\ngravityy = 9.8\n[[patterns]]\n')
+    snake = SNAKE.read_text()
+    w("malformed.xml", snake[: len(snake) // 2])
+    w("not_mjcf.xml", "<html><body>hello</body></html>\n")
+    w("no_actuators.xml", re.sub(r"<actuator>.*?</actuator>", "", snake, flags=re.S))
+    w("no_sensors.xml", re.sub(r'\s*<site name="sensor[^>]*/>', "", snake))
+    w("two_roots.xml", snake.replace("<worldbody>", '<worldbody>\n    <body name="extra"><geom size="0.1"/></body>'))
+    w("bad_ctrlrange.xml", snake.replace('<motor ctrlrange="-1 1"/>', '<motor ctrlrange="-5 5"/>'))
+    w("not_compilable.xml", snake.replace('joint="j1_z"', 'joint="no_such_joint"'))
+    w("regular_file", "not a directory\n")
+    return f
+
+
+def cases(t: Path, run: Path) -> list[tuple[str, list, str]]:
+    """(what, argv, a fragment the message must contain); `run` is an existing run directory."""
+    f = _files(t)
+    ev = ["evolve", "ground", *SMALL]
+    force = ["--out", run, "--force"]  # would overwrite `run` if the input were accepted
+    return [
+        ("unknown scenario", ["evolve", "atlantis", *SMALL, *force], "unknown scenario 'atlantis'"),
+        ("scenario file not found", ["evolve", t / "nowhere.toml", *SMALL, *force], "scenario file not found"),
+        ("unknown preset", [*ev, "--preset", "fast", *force], "unknown preset 'fast'"),
+        ("unknown config key", [*ev, "--config", f["unknown_key.toml"], *force], "unknown config key 'ga.popsize'"),
+        ("unknown config section", [*ev, "--config", f["unknown_section.toml"], *force],
+         "unknown config section 'genetics'"),
+        ("config value of the wrong type", [*ev, "--config", f["wrong_type.toml"], *force],
+         "'ga.population' must be int"),
+        ("config file not found", [*ev, "--config", t / "nowhere.toml", *force], "cannot read"),
+        ("malformed config TOML", [*ev, "--config", f["malformed.toml"], *force], "malformed TOML"),
+        ("population < 2", [*ev, "--population", "1", *force], "ga.population must be >= 2, got 1"),
+        ("P_M > 1", [*ev, "--config", f["pm_high.toml"], *force], "mutation_rate (P_M) must be in [0, 1], got 1.5"),
+        ("P_C < 0", [*ev, "--config", f["pc_low.toml"], *force], "crossover_rate (P_C) must be in [0, 1], got -0.1"),
+        ("zero steps", [*ev, "--steps", "0", *force], "episode.steps must be positive, got 0"),
+        ("negative steps", [*ev, "--steps", "-5", *force], "episode.steps must be positive, got -5"),
+        ("zero generations", [*ev, "--generations", "0", *force], "run.generations must be >= 1, got 0"),
+        ("unknown integrator", [*ev, "--config", f["bad_integrator.toml"], *force], "episode.integrator must be"),
+        ("non-integer option", [*ev, "--population", "many", *force], "invalid int value: 'many'"),
+        ("brightness outside [-1, 1] in a scenario", ["evolve", f["bright_scenario.toml"], *SMALL, *force],
+         "must be in [-1, 1], got 2.0"),
+        ("malformed scenario TOML", ["evolve", f["malformed_scenario.toml"], *SMALL, *force], "malformed TOML"),
+        ("scenario without patterns", ["evolve", f["nopattern_scenario.toml"], *SMALL, *force],
+         "needs at least one [[patterns]]"),
+        ("unknown scenario key", ["evolve", f["scenario_key.toml"], *SMALL, *force],
+         "unknown scenario key 'world.gravityy'"),
+        ("creature file missing", [*ev, "--creature", t / "nowhere.xml", *force], "file not found"),
+        ("malformed creature XML", [*ev, "--creature", f["malformed.xml"], *force], "malformed XML"),
+        ("creature not MJCF", [*ev, "--creature", f["not_mjcf.xml"], *force], "not an MJCF file"),
+        ("creature MuJoCo cannot compile", [*ev, "--creature", f["not_compilable.xml"], *force],
+         "MuJoCo cannot compile it"),
+        ("creature without actuators", [*ev, "--creature", f["no_actuators.xml"], *force], "no <motor> actuator"),
+        ("creature without sensors", [*ev, "--creature", f["no_sensors.xml"], *force],
+         "no <site> whose name starts with 'sensor'"),
+        ("creature with two root bodies", [*ev, "--creature", f["two_roots.xml"], *force],
+         "exactly one top-level body"),
+        ("creature motor ctrlrange not [-1, 1]", [*ev, "--creature", f["bad_ctrlrange.xml"], *force],
+         "it must be [-1, 1]"),
+        ("output path under a regular file", [*ev, "--out", f["regular_file"] / "run"], "is not a directory"),
+        ("output path is a regular file", [*ev, "--out", f["regular_file"]], "exists and is not a directory"),
+        ("output directory not writable (/proc)", [*ev, "--out", "/proc/animata-run"], "is not writable"),
+        ("output directory already holds a run", [*ev, "--out", run], "already holds a run"),
+        ("--resume and --force together", [*ev, "--out", run, "--resume", "--force"], "contradict each other"),
+        ("--resume with no checkpoint", [*ev, "--out", t / "empty-dir", "--resume"], "nothing to resume"),
+        ("--resume with a contradicting option", ["evolve", "ground", "--population", "6", "--out", run,
+                                                  "--resume", "--no-render", "--no-progress"],
+         "ga.population = 6 differs from the run's 4"),
+        ("population too large for memory", [*ev, "--population", str(10**7), *force], "GiB is available"),
+        ("render a directory that is not a run", ["render", t], "is not an animata run directory"),
+        ("analyze a directory that is not a run", ["analyze", t], "is not an animata run directory"),
+    ]
+
+
+def _present(command: str) -> bool:
+    return command in animata("--help").stdout
+
+
+def _check(r: subprocess.CompletedProcess, fragment: str) -> str:
+    err = r.stderr.strip()
+    assert r.returncode == 2, (r.returncode, r.stderr[-2000:])
+    assert "Traceback" not in r.stderr and "Traceback" not in r.stdout, r.stderr
+    assert len(err.splitlines()) == 1, err  # exactly one line
+    assert err.startswith("animata: error: "), err
+    assert fragment in err, (fragment, err)
+    return err
+
+
+def _ids():
+    import tempfile
+    with tempfile.TemporaryDirectory() as t:
+        return [c[0] for c in cases(Path(t), Path(t))]
+
+
+@pytest.mark.parametrize("what", _ids())
+def test_refused_with_one_line_and_nothing_written(what, base_run, tmp_path):
+    run = tmp_path / "run"
+    shutil.copytree(base_run, run)
+    (tmp_path / "empty-dir").mkdir()
+    argv, fragment = next((a, fr) for w, a, fr in cases(tmp_path, run) if w == what)
+    if argv[0] in ("render", "analyze") and not _present(argv[0]):
+        pytest.skip("command not present")
+    before = snapshot(run)
+    listing = sorted(os.listdir(tmp_path))
+    r = animata(*argv, cwd=tmp_path)
+    _check(r, fragment)
+    assert snapshot(run) == before, "the existing run directory was modified"
+    assert sorted(os.listdir(tmp_path)) == listing, "a file or directory was created"
+    assert not Path("/proc/animata-run").exists()
+
+
+def _corrupt(run: Path, how: str, other: Path) -> str:
+    """Damage the checkpoint of `run` in one way; return the fragment its refusal must contain."""
+    cj, cn = run / "checkpoint.json", run / "checkpoint.npz"
+    if how == "npz byte flipped":
+        b = bytearray(cn.read_bytes())
+        b[len(b) // 2] ^= 0xFF
+        cn.write_bytes(bytes(b))
+        return "checksum mismatch (corrupt, truncated or modified checkpoint)"
+    if how == "npz truncated":
+        cn.write_bytes(cn.read_bytes()[:100])
+        return "checksum mismatch"
+    if how == "npz missing":
+        cn.unlink()
+        return "checkpoint.npz missing"
+    if how == "json truncated":
+        cj.write_text(cj.read_text()[:200])
+        return "not valid JSON"
+    if how == "json empty":
+        cj.write_text("")
+        return "not valid JSON"
+    if how == "json tampered":  # a plausible edit: same format, valid JSON, one value changed
+        doc = json.loads(cj.read_text())
+        doc["state"]["best_fitness"] = 1e9
+        cj.write_text(json.dumps(doc))
+        return "the checkpoint's JSON was modified"
+    if how == "json foreign format":
+        cj.write_text(json.dumps({"format": "someone-elses-checkpoint", "data": [1, 2, 3]}))
+        return "not an animata checkpoint (format 'someone-elses-checkpoint'"
+    if how == "json is a list":
+        cj.write_text("[1, 2, 3]")
+        return "not an animata checkpoint"
+    if how == "checkpoint of another run":  # consistent in itself, but another seed's
+        shutil.copy(other / "checkpoint.json", cj)
+        shutil.copy(other / "checkpoint.npz", cn)
+        return "checkpoint belongs to a different configuration"
+    if how == "config.toml edited":
+        cfg = run / "config.toml"
+        cfg.write_text(cfg.read_text().replace("seed = 3", "seed = 4"))
+        return "checkpoint belongs to a different configuration"
+    if how == "config.toml malformed":
+        (run / "config.toml").write_text("[run\n")
+        return "malformed TOML"
+    raise AssertionError(how)
+
+
+RESUME = ["evolve", "ground", "--resume", "--generations", "3", "--no-render", "--no-progress"]
+CORRUPTIONS = ["npz byte flipped", "npz truncated", "npz missing", "json truncated", "json empty",
+               "json tampered", "json foreign format", "json is a list", "checkpoint of another run",
+               "config.toml edited", "config.toml malformed"]
+
+
+@pytest.fixture(scope="session")
+def other_run(tmp_path_factory) -> Path:
+    d = tmp_path_factory.mktemp("other") / "run"
+    args = list(SMALL)
+    args[args.index("--seed") + 1] = "4"
+    r = animata("evolve", "ground", *args, "--out", d)
+    assert r.returncode == 0, r.stderr
+    return d
+
+
+@pytest.mark.parametrize("how", CORRUPTIONS)
+def test_damaged_checkpoint_is_refused_never_half_loaded(how, base_run, other_run, tmp_path):
+    run = tmp_path / "run"
+    shutil.copytree(base_run, run)
+    fragment = _corrupt(run, how, other_run)
+    before = snapshot(run)
+    r = animata(*RESUME, "--out", run)
+    _check(r, fragment)
+    assert snapshot(run) == before
+
+
+if __name__ == "__main__":  # the table of docs/robustness.md
+    import tempfile
+    with tempfile.TemporaryDirectory() as td:
+        t = Path(td)
+        base = t / "run"
+        assert animata("evolve", "ground", *SMALL, "--out", base).returncode == 0
+        other = t / "other"
+        a = list(SMALL)
+        a[a.index("--seed") + 1] = "4"
+        assert animata("evolve", "ground", *a, "--out", other).returncode == 0
+        (t / "empty-dir").mkdir()
+        print("| bad input | message (stderr, exit code 2) |\n|---|---|")
+        for what, argv, _ in cases(t, base):
+            r = animata(*argv, cwd=t)
+            print(f"| {what} | `{r.stderr.strip().replace(td, '…')}` |")
+        for how in CORRUPTIONS:
+            run = t / "c"
+            shutil.rmtree(run, ignore_errors=True)
+            shutil.copytree(base, run)
+            _corrupt(run, how, other)
+            r = animata(*RESUME, "--out", run, cwd=t)
+            print(f"| resume: {how} | `{r.stderr.strip().replace(td, '…')}` |")

@@ -6,6 +6,7 @@ reads the same format. Unknown keys and out-of-range values are refused (UserErr
 from __future__ import annotations
 
 import dataclasses
+import math
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -140,6 +141,11 @@ def validate(cfg: Config) -> Config:
     def need(cond: bool, msg: str) -> None:
         if not cond:
             raise UserError(f"bad config value: {msg}")
+    for sec in dataclasses.fields(cfg):  # TOML has nan and inf: no setting means either
+        for f in dataclasses.fields(getattr(cfg, sec.name)):
+            v = getattr(getattr(cfg, sec.name), f.name)
+            need(not isinstance(v, float) or math.isfinite(v), f"{sec.name}.{f.name} must be a finite number, got {v}")
+    need(0 <= cfg.run.seed < 2**63, f"run.seed must be in [0, 2^63), got {cfg.run.seed}")
     need(cfg.ga.population >= 2, f"ga.population must be >= 2, got {cfg.ga.population}")
     need(0.0 <= cfg.ga.mutation_rate <= 1.0, f"ga.mutation_rate (P_M) must be in [0, 1], got {cfg.ga.mutation_rate}")
     need(0.0 <= cfg.ga.crossover_rate <= 1.0, f"ga.crossover_rate (P_C) must be in [0, 1], got {cfg.ga.crossover_rate}")
@@ -174,6 +180,8 @@ def read_toml(path: str | Path) -> dict:
         text = p.read_text()
     except OSError as e:
         raise UserError(f"cannot read {p}: {e.strerror}") from None
+    except UnicodeDecodeError as e:
+        raise UserError(f"malformed TOML in {p}: not UTF-8 text (byte {e.start})") from None
     try:
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:

@@ -1,7 +1,8 @@
 """The generations loop: ask -> evaluate -> tell -> log -> checkpoint, in a run directory.
 
 Run directory: config.toml (fully resolved), history.csv (one row per generation), best.json
-(best genome and what replays it), creature.xml (the creature the run used), checkpoint.json/.npz
+(best genome and what replays it), creature.xml (the creature the run used, if given as a file),
+scenario.toml (the scenario file the run used, if given as a file), checkpoint.json/.npz
 (everything needed to resume bit for bit). All writes are atomic.
 """
 from __future__ import annotations
@@ -24,7 +25,7 @@ from animata.config import Config
 from animata.creature.loader import CreatureInfo, load_creature
 from animata.errors import UserError
 from animata.evaluate.episode import layout_for
-from animata.storage import atomic_write_text, load_checkpoint, save_checkpoint
+from animata.storage import atomic_write, atomic_write_text, load_checkpoint, save_checkpoint
 from animata.world import scenario as scenario_mod
 from animata.world.builder import World, build_world
 
@@ -40,8 +41,20 @@ def creature_for(cfg: Config, run_dir: Path | None = None) -> CreatureInfo:
     return load_creature(cfg.run.creature or None)
 
 
+def _is_scenario_file(name: str) -> bool:
+    return name.endswith(".toml") or "/" in name
+
+
+def scenario_for(cfg: Config, run_dir: Path | None = None):
+    """The run's scenario: for a scenario given as a file, the copy saved in the run directory wins
+    (editing or deleting the original cannot change a resumed run or a replay)."""
+    if run_dir is not None and _is_scenario_file(cfg.run.scenario) and (run_dir / "scenario.toml").is_file():
+        return scenario_mod.parse(config_mod.read_toml(run_dir / "scenario.toml"), cfg.run.scenario)
+    return scenario_mod.load(cfg.run.scenario)
+
+
 def world_for(cfg: Config, run_dir: Path | None = None) -> World:
-    sc = scenario_mod.load(cfg.run.scenario)
+    sc = scenario_for(cfg, run_dir)
     return build_world(sc, creature_for(cfg, run_dir), cfg.episode.substeps, cfg.episode.integrator,
                        cfg.episode.control_hz)
 
@@ -119,7 +132,7 @@ def init_dir(out: Path, force: bool) -> None:
         raise UserError(f"output directory {out} cannot be created ({e.strerror})") from None
     if force:
         from animata.storage import NEXT_NPZ
-        for m in RUN_MARKERS + ("checkpoint.npz", NEXT_NPZ, "creature.xml"):
+        for m in RUN_MARKERS + ("checkpoint.npz", NEXT_NPZ, "creature.xml", "scenario.toml"):
             (out / m).unlink(missing_ok=True)
 
 
@@ -296,6 +309,8 @@ def evolve(cfg: Config, out: Path, resume: bool = False, force: bool = False, pr
         init_dir(out, force)
         if cfg.run.creature:
             atomic_write_text(out / "creature.xml", world.creature.xml)
+        if _is_scenario_file(cfg.run.scenario):
+            atomic_write(out / "scenario.toml", Path(cfg.run.scenario).read_bytes())
         atomic_write_text(out / "config.toml", cfg.to_toml())
     from animata.evaluate.base import make_evaluator
     n_ind = len(opt.ask())

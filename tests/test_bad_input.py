@@ -60,6 +60,9 @@ def _files(t: Path) -> dict[str, Path]:
     w("pm_high.toml", "[ga]\nmutation_rate = 1.5\n")
     w("pc_low.toml", "[ga]\ncrossover_rate = -0.1\n")
     w("malformed.toml", "[ga\npopulation = 10\n")
+    w("nan.toml", "[episode]\ncontrol_hz = nan\n")
+    f["binary.toml"] = t / "binary.toml"
+    f["binary.toml"].write_bytes(bytes(range(128, 256)) * 3)
     w("bad_integrator.toml", '[episode]\nintegrator = "leapfrog"\n')
     w("bright_scenario.toml", 'name = "bright"\n[[patterns]]\nlights = [{ pos = [1.0, 0.0, 0.1], brightness = 2.0 }]\n')
     w("malformed_scenario.toml", 'name = "broken"\n[[patterns]\nlights = []\n')
@@ -93,6 +96,10 @@ def cases(t: Path, run: Path) -> list[tuple[str, list, str]]:
          "'ga.population' must be int"),
         ("config file not found", [*ev, "--config", t / "nowhere.toml", *force], "cannot read"),
         ("malformed config TOML", [*ev, "--config", f["malformed.toml"], *force], "malformed TOML"),
+        ("config file not UTF-8", [*ev, "--config", f["binary.toml"], *force], "not UTF-8 text"),
+        ("non-finite config value", [*ev, "--config", f["nan.toml"], *force],
+         "episode.control_hz must be a finite number, got nan"),
+        ("negative seed", [*ev, "--seed", "-1", *force], "run.seed must be in [0, 2^63), got -1"),
         ("population < 2", [*ev, "--population", "1", *force], "ga.population must be >= 2, got 1"),
         ("P_M > 1", [*ev, "--config", f["pm_high.toml"], *force], "mutation_rate (P_M) must be in [0, 1], got 1.5"),
         ("P_C < 0", [*ev, "--config", f["pc_low.toml"], *force], "crossover_rate (P_C) must be in [0, 1], got -0.1"),
@@ -207,6 +214,23 @@ def _corrupt(run: Path, how: str, other: Path) -> str:
         shutil.copy(other / "checkpoint.json", cj)
         shutil.copy(other / "checkpoint.npz", cn)
         return "checkpoint belongs to a different configuration"
+    if how.startswith("re-saved "):  # checksums right (written by save_checkpoint), content wrong
+        from animata.storage import load_checkpoint, save_checkpoint
+        state, meta = load_checkpoint(run)
+        if how == "re-saved with a population of the wrong shape":
+            state["population"] = state["population"][:, :10]
+            frag = "checkpoint population has shape (4, 10)"
+        elif how == "re-saved without the RNG state":
+            del state["rng"]
+            frag = "checkpoint state is incomplete or inconsistent (KeyError: 'rng')"
+        elif how == "re-saved as another optimizer's":
+            state["optimizer"] = "cmaes"
+            frag = "checkpoint was written by optimizer 'cmaes' but the run uses 'ga'"
+        else:
+            meta["generation"] = 7
+            frag = "checkpoint generation 2 does not match its metadata (7)"
+        save_checkpoint(run, state, meta)
+        return frag
     if how == "config.toml edited":
         cfg = run / "config.toml"
         cfg.write_text(cfg.read_text().replace("seed = 3", "seed = 4"))
@@ -220,7 +244,9 @@ def _corrupt(run: Path, how: str, other: Path) -> str:
 RESUME = ["evolve", "ground", "--resume", "--generations", "3", "--no-render", "--no-progress"]
 CORRUPTIONS = ["npz byte flipped", "npz truncated", "npz missing", "json truncated", "json empty",
                "json tampered", "json foreign format", "json is a list", "checkpoint of another run",
-               "config.toml edited", "config.toml malformed"]
+               "config.toml edited", "config.toml malformed", "re-saved with a population of the wrong shape",
+               "re-saved without the RNG state", "re-saved as another optimizer's",
+               "re-saved with a wrong generation"]
 
 
 @pytest.fixture(scope="session")

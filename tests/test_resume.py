@@ -182,3 +182,22 @@ def test_resume_after_history_and_best_are_lost(reference, tmp_path):
     r = animata(*RUN, "--generations", "12", "--out", d, "--resume")
     assert r.returncode == 0, r.stderr
     assert_same_run(d, reference, 12)
+
+
+def test_resume_uses_the_runs_copy_of_a_scenario_file(tmp_path):
+    """Editing (here: deleting) the scenario file after the start changes neither the resumed run
+    nor its result."""
+    src = (Path(__file__).resolve().parents[1] / "animata" / "scenarios" / "ground.toml").read_text()
+    one = src.split("[[patterns]]")[0] + "[[patterns]]" + src.split("[[patterns]]")[1]  # pattern A only
+    sc = tmp_path / "mine.toml"
+    sc.write_text(one)
+    args = ["evolve", sc, "--population", "4", "--steps", "30", "--seed", "2", "--workers", "1",
+            "--no-render", "--no-progress"]
+    whole, part = tmp_path / "whole", tmp_path / "part"
+    assert animata(*args, "--generations", "4", "--out", whole).returncode == 0
+    assert animata(*args, "--generations", "2", "--out", part).returncode == 0
+    assert (part / "scenario.toml").read_text() == one
+    sc.unlink()
+    r = animata(*args, "--generations", "4", "--out", part, "--resume")
+    assert r.returncode == 0, r.stderr
+    assert_same_run(part, whole, 4)

@@ -48,7 +48,8 @@ def run(args) -> int:
     from animata.world import scenario as scenario_mod
     if args.resume and args.force:
         raise UserError("--resume and --force contradict each other; choose one")
-    scenario_mod.load(args.scenario)  # unknown scenario: refuse before anything is written
+    if not args.resume:  # a resumed run uses its own copy of a scenario file
+        scenario_mod.load(args.scenario)  # unknown scenario: refuse before anything is written
     overrides = overrides_from(args)
     cfg = config.build(args.preset or "paper", args.config, overrides)
     # what the user asked for explicitly: on --resume, anything that contradicts the run is refused

@@ -111,6 +111,9 @@ def check_dir(out: Path, resume: bool, force: bool) -> None:
         target = out
     elif out.is_dir():
         if any((out / m).exists() for m in RUN_MARKERS) and not force:
+            if not (out / "checkpoint.json").exists():
+                raise UserError(f"{out} already holds a run that never finished a generation (no checkpoint); "
+                                "use --force to overwrite it")
             raise UserError(f"{out} already holds a run; use --resume to continue it or --force to overwrite it")
         target = out
     else:

@@ -77,6 +77,8 @@ def _files(t: Path) -> dict[str, Path]:
     w("bad_ctrlrange.xml", snake.replace('<motor ctrlrange="-1 1"/>', '<motor ctrlrange="-5 5"/>'))
     w("not_compilable.xml", snake.replace('joint="j1_z"', 'joint="no_such_joint"'))
     w("regular_file", "not a directory\n")
+    (t / "half-run").mkdir()
+    (t / "half-run" / "config.toml").write_text("")  # killed before its first checkpoint
     return f
 
 
@@ -131,6 +133,8 @@ def cases(t: Path, run: Path) -> list[tuple[str, list, str]]:
         ("output path is a regular file", [*ev, "--out", f["regular_file"]], "exists and is not a directory"),
         ("output directory not writable (/proc)", [*ev, "--out", "/proc/animata-run"], "is not writable"),
         ("output directory already holds a run", [*ev, "--out", run], "already holds a run"),
+        ("output directory holds a run that never finished a generation", [*ev, "--out", t / "half-run"],
+         "never finished a generation"),
         ("--resume and --force together", [*ev, "--out", run, "--resume", "--force"], "contradict each other"),
         ("--resume with no checkpoint", [*ev, "--out", t / "empty-dir", "--resume"], "nothing to resume"),
         ("--resume with a contradicting option", ["evolve", "ground", "--population", "6", "--out", run,

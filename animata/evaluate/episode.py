@@ -46,6 +46,39 @@ def split(nsim: int, ncre: int, parts: int) -> list[Part]:
             for a, b in zip(edges[:-1], edges[1:])]
 
 
+def limit_blas_threads(n: int = 1) -> bool:
+    """Cap the threads of numpy's OpenBLAS (already loaded) at n; True if it could be done.
+
+    The small matrix products of the loop (ANN layers, per-body force sums) are far too small to
+    gain from BLAS threads, and those threads spin against MuJoCo's: measured on 2 cores, the water
+    forces of 200 simulations took 9.9 ms per call with OpenBLAS's default threads and 2.6 ms with
+    one (docs/scaling.md). Matrix products do not split their sums across threads, so results
+    are the same either way.
+    """
+    import ctypes
+    try:
+        with open("/proc/self/maps") as fh:
+            libs = {f[-1] for f in (line.split() for line in fh)
+                    if len(f) >= 6 and "openblas" in f[-1].lower() and ".so" in f[-1]}
+    except OSError:
+        return False
+    names = ("scipy_openblas_set_num_threads64_", "scipy_openblas_set_num_threads_64_", "openblas_set_num_threads64_",
+             "openblas_set_num_threads", "scipy_openblas_set_num_threads")
+    done = False
+    for path in sorted(libs):
+        try:
+            lib = ctypes.CDLL(path)
+        except OSError:
+            continue
+        for name in names:
+            fn = getattr(lib, name, None)
+            if fn is not None:
+                fn(ctypes.c_int(n))
+                done = True
+                break
+    return done
+
+
 def layout_for(world: World, cfg: Config) -> Layout:
     return Layout(world.n_sensors, world.n_dof, cfg.ann.hidden, cfg.cpg.motor_synapses)
 
@@ -65,6 +98,7 @@ class Simulator:
                  overlap: bool | None = None):
         self.world, self.cfg, self.nsim = world, cfg, nsim
         self.layout = layout_for(world, cfg)
+        limit_blas_threads(1)
         # persistent=True keeps a whole MjData per simulation (contacts readable): replay only.
         self.batch = mjbatch.Batch(world.model, nsim, nthread, persistent=persistent)
         b = self.batch

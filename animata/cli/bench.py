@@ -1,0 +1,52 @@
+"""`animata bench`: evaluator speed next to the physics limit and the naive way, side by side."""
+from __future__ import annotations
+
+import json
+import sys
+
+from animata.errors import UserError
+
+
+def _threads(values: list[str]) -> list[int]:
+    out = []
+    for v in values:
+        for part in str(v).split(","):
+            if part.strip():
+                try:
+                    n = int(part)
+                except ValueError:
+                    raise UserError(f"--threads takes positive integers, got {part!r}") from None
+                if n < 1:
+                    raise UserError(f"--threads takes positive integers, got {n}")
+                out.append(n)
+    return out
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("bench", help="measure evaluation speed: raw physics, closed loop, naive loop, threads")
+    p.add_argument("--scenario", default="ground", help="scenario name or .toml file (default: ground)")
+    p.add_argument("--population", type=int, default=50, help="individuals (x the scenario's patterns)")
+    p.add_argument("--steps", type=int, default=200, help="control steps per episode (1/60 s each)")
+    p.add_argument("--threads", nargs="+", default=None, metavar="N",
+                   help="physics thread counts to compare, e.g. --threads 1 2 (default: 1 and all cores)")
+    p.add_argument("--repeat", type=int, default=2, help="interleaved repetitions; the best is kept")
+    p.add_argument("--naive-sims", type=int, default=None, help="simulations the naive reference runs")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--json", action="store_true", help="print the figures as JSON")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from animata.world import scenario as scenario_mod
+    scenario_mod.load(args.scenario)  # unknown scenario: one line, exit 2
+    for name in ("population", "steps", "repeat"):
+        if getattr(args, name) < 1:
+            raise UserError(f"--{name} must be >= 1")
+    if args.population < 2:
+        raise UserError("--population must be >= 2")
+    threads = _threads(args.threads) if args.threads else None
+    from animata.evaluate.bench import format_text, run_bench
+    res = run_bench(args.scenario, args.population, args.steps, threads, args.repeat, args.naive_sims,
+                    args.seed, log=None if args.json else (lambda s: print(s, file=sys.stderr)))
+    print(json.dumps(res, indent=2) if args.json else format_text(res))
+    return 0

@@ -135,7 +135,7 @@ def init_dir(out: Path, force: bool) -> None:
         raise UserError(f"output directory {out} cannot be created ({e.strerror})") from None
     if force:
         from animata.storage import NEXT_NPZ
-        for m in RUN_MARKERS + ("checkpoint.npz", NEXT_NPZ, "creature.xml", "scenario.toml"):
+        for m in RUN_MARKERS + ("checkpoint.npz", NEXT_NPZ, "creature.xml", "scenario.toml", "generation0.json"):
             (out / m).unlink(missing_ok=True)
 
 
@@ -350,6 +350,8 @@ def evolve(cfg: Config, out: Path, resume: bool = False, force: bool = False, pr
                 try:
                     atomic_write_text(out / "history.csv", _history_text(history))
                     atomic_write_text(out / "best.json", best_text)
+                    if g == 0:  # the baseline that analysis compares the evolved best with
+                        atomic_write_text(out / "generation0.json", best_text)
                     # the checkpoint carries history and best too: a resume needs nothing else
                     save_checkpoint(out, opt.state(), {"config_sha": _config_sha(cfg), "generation": opt.generation,
                                                        "history": [{k: str(v) for k, v in r.items()} for r in history],

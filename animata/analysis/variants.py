@@ -30,12 +30,19 @@ class _ZeroOptical(Simulator):
 
 
 def replay_variant(run_dir: Path, pattern: int = 0, scenario: str | None = None, zero_optical: bool = False,
-                   blind_to_others: bool = False, steps: int | None = None):
-    """(model, Trajectory, world) of the run's best genome under the requested variant."""
+                   blind_to_others: bool = False, steps: int | None = None, genome: str = "best"):
+    """(model, Trajectory, world) of the run's best genome (or the best of generation 0 with
+    genome="generation0") under the requested variant."""
     from animata.run import world_for
     from animata.world import scenario as scenario_mod
     run_dir = Path(run_dir)
     cfg, best = load_run(run_dir)
+    if genome != "best":
+        import json
+        f = run_dir / f"{genome}.json"
+        if genome != "generation0" or not f.is_file():
+            raise UserError(f"{run_dir}: no genome '{genome}' (choose best or generation0; {f.name} missing)")
+        best = json.loads(f.read_text())
     trained_in = cfg.run.scenario
     if scenario:
         scenario_mod.load(scenario)  # unknown: UserError
@@ -46,14 +53,14 @@ def replay_variant(run_dir: Path, pattern: int = 0, scenario: str | None = None,
     n = len(world.scenario.patterns)
     if not 0 <= pattern < n:
         raise UserError(f"--pattern must be in [0, {n - 1}] for scenario {world.scenario.name}, got {pattern}")
-    genome = np.asarray(best["genome"], dtype=np.float64)
+    genome_v = np.asarray(best["genome"], dtype=np.float64)
     cls = _ZeroOptical if zero_optical else Simulator
     sim = cls(world, cfg, 1, 1)  # as animata.replay.simulate_genome: the fitness run, bit for bit
-    if genome.size != sim.layout.n_genes:
-        raise UserError(f"the genome of {run_dir} has {genome.size} genes but scenario "
+    if genome_v.size != sim.layout.n_genes:
+        raise UserError(f"the genome of {run_dir} has {genome_v.size} genes but scenario "
                         f"{world.scenario.name} needs {sim.layout.n_genes} (a different creature?)")
     rec = Recorder(world)
-    res = sim.run(genome[None], [pattern], steps or cfg.episode.steps, rec)
+    res = sim.run(genome_v[None], [pattern], steps or cfg.episode.steps, rec)
     m = world.model
     lights = [{"pos": list(map(float, l[:3])), "brightness": float(l[3])} for l in world.lights(pattern)]
     meta = {"generation": best["generation"], "fitness": best["fitness"], "optimizer": best.get("optimizer", "ga"),
@@ -65,6 +72,6 @@ def replay_variant(run_dir: Path, pattern: int = 0, scenario: str | None = None,
             "feet": world.creature.feet, "water_surface_z": world.scenario.water_surface,
             "pattern_fitness": float((res.V * res.L).sum()), "V": float(res.V.sum()), "L": float(res.L.sum()),
             "unstable": bool(res.unstable[0]), "zero_optical": zero_optical, "blind_to_others": blind_to_others,
-            "trained_in": trained_in}
+            "trained_in": trained_in, "genome": genome}
     traj: Trajectory = rec.trajectory(lights, meta)
     return m, traj, world

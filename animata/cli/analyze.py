@@ -16,6 +16,8 @@ def add_parser(sub) -> None:
     p.add_argument("--blind-to-others", action="store_true",
                    help="other creatures are not perceived (their negative lights have brightness 0)")
     p.add_argument("--steps", type=int, help="episode length in control steps (default: the run's)")
+    p.add_argument("--genome", choices=["best", "generation0"], default="best",
+                   help="which genome to replay: the run's best, or the best of generation 0 (the baseline)")
     p.add_argument("--skip", type=float, default=1.0, metavar="S",
                    help="seconds of start-up left out of the gait metrics (default 1)")
     p.add_argument("--save", metavar="NPZ", help="also save the replayed trajectory")
@@ -24,10 +26,12 @@ def add_parser(sub) -> None:
 
 
 def analyze_run(run_dir, pattern: int = 0, scenario: str | None = None, zero_optical: bool = False,
-                blind_to_others: bool = False, steps: int | None = None, skip_s: float = 1.0, save=None) -> dict:
+                blind_to_others: bool = False, steps: int | None = None, skip_s: float = 1.0, save=None,
+                genome: str = "best") -> dict:
     from animata.analysis.gait import analyze_trajectory
     from animata.analysis.variants import replay_variant
-    model, traj, _ = replay_variant(Path(run_dir), pattern, scenario, zero_optical, blind_to_others, steps)
+    model, traj, _ = replay_variant(Path(run_dir), pattern, scenario, zero_optical, blind_to_others, steps,
+                                    genome)
     if save:
         traj.save(save)
     out = analyze_trajectory(traj, model, skip_s=skip_s)
@@ -127,7 +131,7 @@ def run(args) -> int:
     else:
         patterns = [args.pattern]
     results = [analyze_run(args.run_dir, p, args.scenario, args.zero_optical, args.blind_to_others, args.steps,
-                           args.skip, args.save if len(patterns) == 1 else None) for p in patterns]
+                           args.skip, args.save if len(patterns) == 1 else None, args.genome) for p in patterns]
     if args.json:
         data = _clean(results if args.all_patterns else results[0])
         print(json.dumps(data, indent=2))

@@ -329,9 +329,9 @@ def toward_light_bl(run_dir: Path) -> tuple[float, list[str]]:
     from animata.world import scenario as scenario_mod
     cfg = config_mod.read_toml(Path(run_dir) / "config.toml")
     n = len(scenario_mod.load(cfg["run"]["scenario"]).patterns)
-    res = [analyze_run(run_dir, pattern=p) for p in range(n)]
-    vals = [r.get("mean_toward_bl", math.nan) for r in res]
-    return float(np.mean(vals)), [str(g) for r in res for g in r.get("gaits", [])]
+    creatures = [c for p in range(n) for c in analyze_run(run_dir, pattern=p)["creatures"]]
+    return (float(np.mean([c.get("toward_bl", math.nan) for c in creatures])),
+            [str(c.get("gait")) for c in creatures])
 
 
 def run_compare(scenario: str, out: Path, optimizers: list[str], seeds: list[int], preset: str = "quick",

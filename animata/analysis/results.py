@@ -51,11 +51,75 @@ def _summary(r: dict) -> dict:
     return out
 
 
+def _fmt(v, f=".2f"):
+    if v is None:
+        return "n/a"
+    if isinstance(v, float):
+        return format(v, f)
+    return str(v)
+
+
+_COLS = [("pattern", "pattern", "s"), ("gait", "gait", "s"), ("speed_bl_s", "speed BL/s", ".3f"),
+         ("toward_bl", "toward dest. BL", ".2f"), ("heading_error_mean_deg", "heading err. mean deg", ".0f"),
+         ("heading_error_final_deg", "final deg", ".0f"), ("frequency_hz", "freq Hz", ".2f"),
+         ("wave", "wave", "s"), ("collinearity", "collin.", ".2f"), ("waves_per_body_length", "waves/BL", ".2f"),
+         ("mean_duty_factor", "duty", ".2f"), ("touchdowns_hz", "steps/s/foot", ".2f"),
+         ("stride_bl_per_cycle", "stride BL/cycle", ".3f"), ("cost_of_transport", "CoT", ".2f"),
+         ("obstacle_contact_events", "obst. events", "s"), ("creature_contact_events", "creature events", "s")]
+
+
+def table(rows: list[dict], cols=_COLS) -> str:
+    head = "| " + " | ".join(c[1] for c in cols) + " |"
+    sep = "|" + "---|" * len(cols)
+    body = ["| " + " | ".join(_fmt(r.get(k), f if f != "s" else "") for k, _, f in cols) + " |" for r in rows]
+    return "\n".join([head, sep] + body)
+
+
+def markdown(res: dict) -> str:
+    out = []
+    for name in ("ground", "water", "obstacle", "swarm", "shore"):
+        if name in res:
+            out += [f"### {name}", "", table(res[name]["summary"]), ""]
+            for s in res[name]["summary"]:
+                if s.get("media") and name == "shore":
+                    for m, g in s["media"].items():
+                        out.append(f"- pattern {s['pattern']}, {m}: " + ", ".join(f"{k} {_fmt(v, '.3g')}" for k, v in g.items()))
+            out.append("")
+    for key in [k for k in res if k.startswith("obstacle_vs_ground")]:
+        out += [f"### {key}", ""]
+        rows = []
+        for c in res[key]:
+            for who in ("obstacle_trained", "ground_trained"):
+                r = dict(c[who])
+                r["pattern"] = f"{r['pattern']} {who.replace('_', '-')}"
+                rows.append(r)
+        cols = [("pattern", "pattern / genome", "s"), ("final_distance_m", "final dist. m", ".2f"),
+                ("min_distance_m", "min dist. m", ".2f"), ("toward_bl", "toward BL", ".2f"),
+                ("obstacle_contact_events", "obstacle events", "s"), ("obstacle_contact_frames", "obstacle frames", "s"),
+                ("heading_error_mean_deg", "heading err. deg", ".0f"), ("gait", "gait", "s")]
+        out += [table(rows, cols), ""]
+    for key in [k for k in res if k.startswith("swarm_variants")]:
+        out += [f"### {key}", ""]
+        rows = []
+        for c in res[key]:
+            for label, r in c.items():
+                sw = r["swarm"]
+                rows.append({"pattern": f"{r['pattern']} {label}", "ev": sw["creature_contact_events_total"],
+                             "fr": sw["creature_contact_frames_total"], "tw": sw["mean_toward_bl"],
+                             "sp": sw["mean_speed_bl_s"], "g": ", ".join(sw["gaits"])})
+        cols = [("pattern", "pattern / variant", "s"), ("ev", "creature contact events", "s"),
+                ("fr", "creature contact frames", "s"), ("tw", "mean toward BL", ".2f"), ("sp", "mean speed BL/s", ".3f"),
+                ("g", "gaits", "s")]
+        out += [table(rows, cols), ""]
+    return "\n".join(out)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--runs", default="runs")
     ap.add_argument("--img", default="docs/img")
     ap.add_argument("--out", default="runs/results.json")
+    ap.add_argument("--long-steps", type=int, default=3000, help="episode length of the second comparison")
     a = ap.parse_args(argv)
     runs, img = Path(a.runs), Path(a.img)
     res: dict = {}
@@ -78,32 +142,37 @@ def main(argv=None) -> int:
             paths_figure(replays, img / f"{name}_paths.png", f"{name}: head paths of the best genome, every start pattern")
         spine_figure(traj, img / f"{name}_spine.png", f"{name}, pattern {traj.meta['pattern_name']}: lateral spine "
                      "angles, head (top) to tail")
-    if "obstacle" in have and "ground" in have:
-        cmp = []
-        for p in range(len(scenario_mod.load("obstacle").patterns)):
-            m1, t1, r1 = _one(have["obstacle"], p)
-            m2, t2, r2 = _one(have["ground"], p, scenario="obstacle")
-            cmp.append({"obstacle_trained": _summary(r1), "ground_trained": _summary(r2)})
-            if p == 0:
-                paths_figure([("obstacle-trained", m1, t1), ("ground-trained", m2, t2)], img / "obstacle_vs_ground.png",
-                             "obstacle world, pattern A: obstacle- vs ground-trained genome")
-        res["obstacle_vs_ground"] = cmp
-    if "swarm" in have:
-        cmp = []
-        for p in range(len(scenario_mod.load("swarm").patterns)):
-            rows = {}
-            for label, kw in (("normal", {}), ("zero_optical", {"zero_optical": True}),
-                              ("blind_to_others", {"blind_to_others": True})):
-                m, t, r = _one(have["swarm"], p, **kw)
-                rows[label] = _summary(r)
+    # the comparisons, at the run's episode length and at the paper's 3000 steps (50 s)
+    for steps in (None, a.long_steps):
+        tag = "" if steps is None else f"_{steps}"
+        if "obstacle" in have and "ground" in have:
+            cmp = []
+            for p in range(len(scenario_mod.load("obstacle").patterns)):
+                m1, t1, r1 = _one(have["obstacle"], p, steps=steps)
+                m2, t2, r2 = _one(have["ground"], p, scenario="obstacle", steps=steps)
+                cmp.append({"obstacle_trained": _summary(r1), "ground_trained": _summary(r2)})
                 if p == 0:
-                    paths_figure([(label.replace("_", " "), m, t)], img / f"swarm_{label}.png",
-                                 f"swarm, pattern A, {label.replace('_', ' ')}")
-            cmp.append(rows)
-        res["swarm_variants"] = cmp
+                    paths_figure([("obstacle-trained", m1, t1), ("ground-trained", m2, t2)],
+                                 img / f"obstacle_vs_ground{tag}.png",
+                                 f"obstacle world, pattern A, {t1.time[-1]:.0f} s: obstacle- vs ground-trained")
+            res[f"obstacle_vs_ground{tag}"] = cmp
+        if "swarm" in have:
+            cmp = []
+            for p in range(len(scenario_mod.load("swarm").patterns)):
+                rows = {}
+                for label, kw in (("normal", {}), ("zero_optical", {"zero_optical": True}),
+                                  ("blind_to_others", {"blind_to_others": True})):
+                    m, t, r = _one(have["swarm"], p, steps=steps, **kw)
+                    rows[label] = _summary(r)
+                    if p == 0:
+                        paths_figure([(label.replace("_", " "), m, t)], img / f"swarm_{label}{tag}.png",
+                                     f"swarm, pattern A, {t.time[-1]:.0f} s, {label.replace('_', ' ')}")
+                cmp.append(rows)
+            res[f"swarm_variants{tag}"] = cmp
     res["seconds"] = time.time() - t0
     Path(a.out).parent.mkdir(parents=True, exist_ok=True)
     Path(a.out).write_text(json.dumps(_clean(res), indent=1))
+    Path(a.out).with_suffix(".md").write_text(markdown(_clean(res)))
     print(json.dumps(_clean({k: (v["summary"] if isinstance(v, dict) and "summary" in v else v)
                              for k, v in res.items()}), indent=1))
     return 0

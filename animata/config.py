@@ -49,7 +49,8 @@ class EpisodeSection:
     steps: int = 3000  # Table 5: 3000 steps = 50 s
     control_hz: float = 60.0  # Table 5: time resolution 1/60 s
     substeps: int = 0  # physics steps per control period; 0 = the creature module's tested default
-    integrator: str = ""  # "" = tested default (implicitfast)
+    integrator: str = ""  # "" = tested default (animata/creature/physics.py)
+    max_speed: float = 20.0  # body lengths/s; a sensor faster than this marks a simulation unstable
 
 
 @dataclass
@@ -158,6 +159,7 @@ def validate(cfg: Config) -> Config:
     need(cfg.run.engine in ("local", "ray"), f"run.engine must be 'local' or 'ray', got {cfg.run.engine!r}")
     need(cfg.episode.steps >= 1, f"episode.steps must be positive, got {cfg.episode.steps}")
     need(cfg.episode.control_hz > 0, f"episode.control_hz must be positive, got {cfg.episode.control_hz}")
+    need(cfg.episode.max_speed > 0, f"episode.max_speed must be > 0, got {cfg.episode.max_speed}")
     need(cfg.episode.substeps >= 0, f"episode.substeps must be >= 0, got {cfg.episode.substeps}")
     need(cfg.episode.integrator in ("", "implicitfast", "implicit", "euler", "rk4"),
          f"episode.integrator must be implicitfast, implicit, euler or rk4, got {cfg.episode.integrator!r}")

@@ -3,8 +3,9 @@ non-finite state) gives its individual the worst fitness (-inf), is counted in h
 `unstable` column, and the run goes on.
 
 The unstable setup is real, not simulated: the example snake with every motor's gear (peak
-torque) raised to 1e6 N*m, the explicit Euler integrator and one physics substep per control
-period. About half of a random population blows up within a few steps."""
+torque) raised to 30 N*m, the explicit Euler integrator and one physics substep per control
+period. Most of a random population (6 of 8 at seed 0) blows up within a few steps: caught
+by MuJoCo's warnings or by the speed limit episode.max_speed."""
 from __future__ import annotations
 
 import csv
@@ -24,7 +25,7 @@ def unstable(tmp_path_factory) -> tuple[Path, Path]:
     d = tmp_path_factory.mktemp("unstable")
     xml = (ROOT / "examples" / "creatures" / "snake.xml").read_text()
     import re
-    huge = re.sub(r'gear="[0-9.]+"', 'gear="1e6"', xml)
+    huge = re.sub(r'gear="[0-9.]+"', 'gear="30"', xml)
     assert huge != xml
     (d / "snake_huge.xml").write_text(huge)
     (d / "unstable.toml").write_text('[episode]\nintegrator = "euler"\nsubsteps = 1\n')

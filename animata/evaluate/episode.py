@@ -216,6 +216,7 @@ class Simulator:
         unstable = np.zeros(self.nsim, dtype=bool)
         act_idx = w.actuators
         dt = w.dt
+        speed_limit2 = (self.cfg.episode.max_speed * w.creature.length_m * dt) ** 2
         parts = split(self.nsim, n_cre, 2 if self.overlap and recorder is None else 1)
         # Each part's own rows, as views: the part's arithmetic is the whole batch's, row by row.
         own = [(static[p.sims], [lw[p.rows] for lw in weights], self.motor[p.rows]) for p in parts]
@@ -251,6 +252,10 @@ class Simulator:
             if failed is not None:
                 unstable[failed] = True
             pos1 = self.site_xpos[p.sims][:, w.sensor_sites]
+            # A sensor faster than max_speed body lengths/s has been thrown by a blow-up that
+            # MuJoCo did not flag: such an individual must not win on a huge finite V.
+            jump = ((pos1 - pos0) ** 2).sum(axis=-1).max(axis=(1, 2))
+            unstable[p.sims] |= jump > speed_limit2
             V[p.sims] += fitness_mod.propulsive_velocity(pos0, pos1, axis0, dt)  # eq. (11)
             L[p.sims] += fitness_mod.light_term(reading[..., 0])  # eq. (12)
 

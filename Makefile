@@ -6,7 +6,7 @@ PY := $(VENV)/bin/python
 PIP := $(PY) -m pip
 VIEWER := animata/render/viewer
 APT_PACKAGES := libegl1 libegl-mesa0 libgl1-mesa-dri libosmesa6 chromium
-OUT ?= runs/quick
+OUT ?= runs/quick-$(shell date +%Y%m%d-%H%M%S)
 
 .PHONY: setup system viewer demo test bench clean
 
@@ -33,7 +33,7 @@ $(VIEWER)/dist/viewer.js: $(VIEWER)/package.json $(wildcard $(VIEWER)/src/*)
 viewer: $(VIEWER)/dist/viewer.js
 
 demo: system setup
-	$(VENV)/bin/animata evolve ground --preset quick --out $(OUT) --force
+	$(VENV)/bin/animata evolve ground --preset quick --out $(OUT)
 
 test: system setup
 	$(PY) -m pytest -q -n 2 --dist loadgroup

@@ -14,7 +14,7 @@ def _plt():
     return plt
 
 
-def _draw_world(ax, model, traj):
+def _draw_world(ax, model, traj, bounds):
     from matplotlib.patches import Rectangle
     for g in range(model.ngeom):
         name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, g) or ""
@@ -23,11 +23,23 @@ def _draw_world(ax, model, traj):
             ax.add_patch(Rectangle((x - sx, y - sy), 2 * sx, 2 * sy, color="firebrick", alpha=0.7, lw=0))
     wz = traj.meta.get("water_surface_z")
     if wz is not None and traj.meta.get("scenario") == "shore":
-        ax.axvspan(0.27, 50, color="tab:blue", alpha=0.12, lw=0)  # shoreline of the shore scenario
+        ax.axvspan(0.27, bounds[1] + 5, color="tab:blue", alpha=0.12, lw=0)  # shoreline of the shore scenario
         ax.text(0.3, 0.02, "water", transform=ax.get_xaxis_transform(), color="tab:blue", fontsize=8)
+    x0, x1, y0, y1 = bounds
+    far = []
     for l in traj.lights:
         c = "gold" if l["brightness"] > 0 else "red"
-        ax.plot(l["pos"][0], l["pos"][1], "*", ms=14, color=c, mec="k", mew=0.5)
+        x, y = l["pos"][0], l["pos"][1]
+        if x0 - 3 <= x <= x1 + 3 and y0 - 3 <= y <= y1 + 3:
+            ax.plot(x, y, "*", ms=14, color=c, mec="k", mew=0.5)
+        else:  # a far light: named in the corner
+            far.append(f"light Br={l['brightness']:+.0f} at ({x:.0f}, {y:.0f}) m, off the plot")
+    _far_note(ax, far)
+
+
+def _far_note(ax, far):
+    if far:
+        ax.text(0.99, 0.01, "\n".join(far), transform=ax.transAxes, ha="right", va="bottom", fontsize=8)
 
 
 def paths_figure(entries: list[tuple[str, object, object]], path: Path, title: str = "",
@@ -37,9 +49,16 @@ def paths_figure(entries: list[tuple[str, object, object]], path: Path, title: s
     fig, ax = plt.subplots(figsize=(6.4, 4.2), dpi=100)
     styles = ["-", "--", ":", "-."]
     colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    pts = []
+    for _, model, traj in entries:
+        for k in range(int(traj.meta.get("n_creatures", 1))):
+            pts.append(traj.xpos[:, mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, f"c{k}/head"), :2])
+    pts = np.concatenate(pts)
+    pad = 0.5
+    bounds = (pts[:, 0].min() - pad, pts[:, 0].max() + pad, pts[:, 1].min() - pad, pts[:, 1].max() + pad)
     for i, (label, model, traj) in enumerate(entries):
         if i == 0:
-            _draw_world(ax, model, traj)
+            _draw_world(ax, model, traj, bounds)
         n = int(traj.meta.get("n_creatures", 1))
         for k in range(n):
             b = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, f"c{k}/head")

@@ -73,10 +73,6 @@ def run(args) -> int:
         import signal
         return 128 + int(getattr(signal, res.interrupted, signal.SIGINT))  # 130 SIGINT, 143 SIGTERM
     if not args.no_render:
-        try:
-            from animata.cli.render import render_run
-        except ImportError:
-            print("rendering is not available in this installation", file=sys.stderr)
-            return 0
-        render_run(out, pattern=0, force=True)
+        from animata.cli.render import render_run
+        return render_run(out, pattern=0, force=True, progress=not args.no_progress)
     return 0

@@ -51,3 +51,11 @@ def run(args) -> int:
         if isinstance(v, str) and not k.startswith("plots/"):
             print(f"{k:>6}: {v}")
     return 1 if failed else 0
+
+
+def render_run(run_dir: Path, pattern: int = 0, force: bool = False, progress: bool = True) -> int:
+    """What `animata evolve` calls at the end: the default products of `animata render DIR`."""
+    import argparse
+    args = argparse.Namespace(dir=Path(run_dir), pattern=pattern, video=None, html=None, gltf=None, plots=None,
+                              no_video=False, force=force, quiet=not progress)
+    return run(args)

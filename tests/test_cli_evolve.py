@@ -9,9 +9,10 @@ import pytest
 @pytest.mark.xdist_group("render")
 def test_evolve_writes_the_animation_products(tmp_path):
     out = tmp_path / "run"
+    # a relative --out, as users type it
     r = subprocess.run([sys.executable, "-m", "animata", "evolve", "ground", "--preset", "quick",
-                        "--population", "4", "--generations", "2", "--steps", "40", "--out", str(out),
-                        "--no-progress"], capture_output=True, text=True, timeout=600)
+                        "--population", "4", "--generations", "2", "--steps", "40", "--out", "run",
+                        "--no-progress"], capture_output=True, text=True, timeout=600, cwd=tmp_path)
     assert r.returncode == 0, r.stderr[-2000:]
     for name in ("config.toml", "history.csv", "best.json", "best.mp4", "viewer.html", "best.glb"):
         assert (out / name).is_file() and (out / name).stat().st_size > 0, name

@@ -31,7 +31,9 @@ def run(args) -> int:
     run_dir = Path(args.dir)
     if not run_dir.is_dir():
         raise UserError(f"{run_dir} is not a run directory")
-    paths = {k: (getattr(args, k) if getattr(args, k) is not None else run_dir / v) for k, v in DEFAULTS.items()}
+    # absolute paths: render_products reads relative ones as relative to the run directory
+    paths = {k: (Path(getattr(args, k)).resolve() if getattr(args, k) is not None else run_dir.resolve() / v)
+             for k, v in DEFAULTS.items()}
     if args.no_video:
         paths["video"] = None
     existing = [str(p) for k, p in paths.items() if p is not None and

@@ -84,8 +84,13 @@ class Recorder:
 
 
 def simulate_genome(world: World, cfg, genome: np.ndarray, pattern: int, steps: int | None = None,
-                    meta: dict | None = None) -> tuple[Trajectory, EpisodeResult]:
-    sim = Simulator(world, cfg, 1, 1)
+                    meta: dict | None = None, simulator=Simulator) -> tuple[Trajectory, EpisodeResult]:
+    """One genome in one pattern, recorded frame by frame; `simulator` may be a Simulator subclass
+    (a controlled variant, see animata.analysis.variants)."""
+    sim = simulator(world, cfg, 1, 1)
+    if len(genome) != sim.layout.n_genes:
+        raise UserError(f"the genome has {len(genome)} genes but this creature's controller in scenario "
+                        f"{world.scenario.name} needs {sim.layout.n_genes} (a different creature or animata version?)")
     rec = Recorder(world)
     res = sim.run(np.asarray(genome, dtype=np.float64)[None], [pattern], steps or cfg.episode.steps, rec)
     m = world.model
@@ -121,11 +126,6 @@ def replay_run(run_dir: Path, pattern: int = 0) -> tuple[mujoco.MjModel, Traject
     from animata.run import world_for
     cfg, best = load_run(run_dir)
     world = world_for(cfg, Path(run_dir))
-    from animata.evaluate.episode import layout_for
-    n_genes = layout_for(world, cfg).n_genes
-    if len(best["genome"]) != n_genes:
-        raise UserError(f"{run_dir}: best genome has {len(best['genome'])} genes but this version's controller "
-                        f"needs {n_genes}; the run was made by an incompatible animata version")
     n = len(world.scenario.patterns)
     if not 0 <= pattern < n:
         raise UserError(f"--pattern must be in [0, {n - 1}] for scenario {world.scenario.name}, got {pattern}")

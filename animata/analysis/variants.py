@@ -12,13 +12,11 @@ from __future__ import annotations
 import dataclasses
 from pathlib import Path
 
-import mujoco
 import numpy as np
 
 from animata.errors import UserError
 from animata.evaluate.episode import Simulator
-from animata.replay import Recorder, load_run
-from animata.trajectory import Trajectory
+from animata.replay import load_run, simulate_genome
 
 
 class _ZeroOptical(Simulator):
@@ -53,25 +51,10 @@ def replay_variant(run_dir: Path, pattern: int = 0, scenario: str | None = None,
     n = len(world.scenario.patterns)
     if not 0 <= pattern < n:
         raise UserError(f"--pattern must be in [0, {n - 1}] for scenario {world.scenario.name}, got {pattern}")
-    genome_v = np.asarray(best["genome"], dtype=np.float64)
     cls = _ZeroOptical if zero_optical else Simulator
-    sim = cls(world, cfg, 1, 1)  # as animata.replay.simulate_genome: the fitness run, bit for bit
-    if genome_v.size != sim.layout.n_genes:
-        raise UserError(f"the genome of {run_dir} has {genome_v.size} genes but scenario "
-                        f"{world.scenario.name} needs {sim.layout.n_genes} (a different creature?)")
-    rec = Recorder(world)
-    res = sim.run(genome_v[None], [pattern], steps or cfg.episode.steps, rec)
-    m = world.model
-    lights = [{"pos": list(map(float, l[:3])), "brightness": float(l[3])} for l in world.lights(pattern)]
     meta = {"generation": best["generation"], "fitness": best["fitness"], "optimizer": best.get("optimizer", "ga"),
-            "run_dir": str(run_dir), "pattern": pattern, "pattern_name": world.scenario.patterns[pattern].name,
-            "scenario": world.scenario.name, "fps": 1.0 / world.dt,
-            "body_names": [mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_BODY, i) or "world" for i in range(m.nbody)],
-            "n_creatures": world.n_creatures, "creature_length_m": world.creature.length_m,
-            "creature_mass_kg": world.creature.mass_kg, "dof_joints": world.creature.dof_joints,
-            "feet": world.creature.feet, "water_surface_z": world.scenario.water_surface,
-            "pattern_fitness": float((res.V * res.L).sum()), "V": float(res.V.sum()), "L": float(res.L.sum()),
-            "unstable": bool(res.unstable[0]), "zero_optical": zero_optical, "blind_to_others": blind_to_others,
+            "run_dir": str(run_dir), "zero_optical": zero_optical, "blind_to_others": blind_to_others,
             "trained_in": trained_in, "genome": genome}
-    traj: Trajectory = rec.trajectory(lights, meta)
-    return m, traj, world
+    # the same code path as animata.replay: the fitness run, bit for bit
+    traj, _ = simulate_genome(world, cfg, np.asarray(best["genome"], dtype=np.float64), pattern, steps, meta, cls)
+    return world.model, traj, world

@@ -122,7 +122,6 @@ def run(args) -> int:
     if args.steps is not None and args.steps < 10:
         raise UserError(f"--steps must be >= 10, got {args.steps}")
     if args.all_patterns:
-        from animata.run import world_for
         from animata.replay import load_run
         from animata.world import scenario as scenario_mod
         cfg, _ = load_run(Path(args.run_dir))

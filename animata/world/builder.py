@@ -13,7 +13,7 @@ import mujoco
 import numpy as np
 
 from animata.creature import physics
-from animata.creature.loader import CreatureInfo, attach_creature, creature_spec
+from animata.creature.loader import CreatureInfo, attach_creature
 from animata.world.scenario import Scenario, Solid
 
 _SHAPES = {"box": mujoco.mjtGeom.mjGEOM_BOX, "cylinder": mujoco.mjtGeom.mjGEOM_CYLINDER,

@@ -67,25 +67,34 @@ class World:
     def dt(self) -> float:
         return self.model.opt.timestep * self.substeps
 
-    def start_offsets(self) -> np.ndarray:
-        """(ncre, 2) start positions of the creatures relative to the pattern's start (a row)."""
-        n = self.n_creatures
-        y = (np.arange(n) - (n - 1) / 2) * self.scenario.spacing * self.creature.length_m
-        return np.stack([np.zeros(n), y], axis=1)
+    def start_layout(self) -> tuple[np.ndarray, np.ndarray]:
+        """(ncre, 2) start offsets from the pattern's start and (ncre,) extra yaw in degrees.
+
+        layout "row": side by side across the heading, `spacing` body lengths apart, all facing
+        the pattern's yaw. layout "ring": on a circle of radius `spacing` body lengths around the
+        pattern's start, each facing the centre (so they converge on whatever lies there).
+        """
+        n, sc = self.n_creatures, self.scenario
+        d = sc.spacing * self.creature.length_m
+        if sc.layout == "ring" and n > 1:
+            phi = 2 * np.pi * np.arange(n) / n
+            return d * np.stack([np.cos(phi), np.sin(phi)], axis=1), np.degrees(phi) + 180.0
+        y = (np.arange(n) - (n - 1) / 2) * d
+        return np.stack([np.zeros(n), y], axis=1), np.zeros(n)
 
     def initial_qpos(self, pattern: int) -> np.ndarray:
         """qpos at the start of an episode of the given pattern (creatures placed and turned)."""
         qpos = self.model.qpos0.copy()
         pat = self.scenario.patterns[pattern]
-        yq = yaw_quat(pat.yaw_deg)
         c, s = math.cos(math.radians(pat.yaw_deg)), math.sin(math.radians(pat.yaw_deg))
+        offsets, yaws = self.start_layout()
         for k, adr in enumerate(self.root_qpos):
-            off = self.start_offsets()[k]
+            off = offsets[k]
             qpos[adr] = pat.start[0] + c * off[0] - s * off[1]
             qpos[adr + 1] = pat.start[1] + s * off[0] + c * off[1]
             if pat.start_z is not None:
                 qpos[adr + 2] = pat.start_z
-            qpos[adr + 3:adr + 7] = quat_mul(yq, self.model.qpos0[adr + 3:adr + 7])
+            qpos[adr + 3:adr + 7] = quat_mul(yaw_quat(pat.yaw_deg + yaws[k]), self.model.qpos0[adr + 3:adr + 7])
         return qpos
 
     def lights(self, pattern: int) -> np.ndarray:

@@ -4,7 +4,7 @@ Fields (all documented in docs/scenarios.md):
   name, description
   [world]  gravity, air_density, air_viscosity, floor (bool), floor_friction, floor_size,
            water_surface (z of the surface; absent = no water), terrain = [{shape, pos, size, euler}]
-  [creatures] count, spacing, perceive_brightness, perceive_radius
+  [creatures] count, layout (row | ring), spacing, perceive_brightness, perceive_radius
   [[patterns]] name, start = [x, y], start_z, yaw_deg, lights = [{pos, brightness, falloff}]
                (the start patterns of eq. 13; start_z absent = the creature file's root height)
   [[obstacles]] shape (box | cylinder | sphere), pos, size, brightness (a negative light at its centre),
@@ -60,7 +60,8 @@ class Scenario:
     water_surface: float | None = None
     terrain: list[Solid] = field(default_factory=list)
     n_creatures: int = 1
-    spacing: float = 1.5
+    spacing: float = 1.5  # body lengths: between neighbours (row) or the ring's radius (ring)
+    layout: str = "row"
     perceive_brightness: float = -1.0
     perceive_radius: float = 1.0  # in creature body lengths
     patterns: list[Pattern] = field(default_factory=list)
@@ -80,7 +81,7 @@ class Scenario:
 
 _TOP = {"name", "description", "world", "creatures", "patterns", "obstacles"}
 _WORLD = {"gravity", "air_density", "air_viscosity", "floor", "floor_friction", "floor_size", "water_surface", "terrain"}
-_CREATURES = {"count", "spacing", "perceive_brightness", "perceive_radius"}
+_CREATURES = {"count", "layout", "spacing", "perceive_brightness", "perceive_radius"}
 _PATTERN = {"name", "start", "start_z", "yaw_deg", "lights"}
 _LIGHT = {"pos", "brightness", "falloff"}
 _SOLID = {"shape", "pos", "size", "euler_deg", "brightness", "falloff"}
@@ -163,6 +164,10 @@ def parse(data: dict, src: str) -> Scenario:
         sc.n_creatures = c["count"]
     if "spacing" in c:
         sc.spacing = _num(c["spacing"], "creatures.spacing", src)
+    if "layout" in c:
+        if c["layout"] not in ("row", "ring"):
+            raise UserError(f"{src}: 'creatures.layout' must be 'row' or 'ring', got {c['layout']!r}")
+        sc.layout = c["layout"]
     if "perceive_brightness" in c:
         sc.perceive_brightness = _brightness(c["perceive_brightness"], "creatures.perceive_brightness", src)
     if "perceive_radius" in c:

@@ -77,6 +77,10 @@ def paths_figure(entries: list[tuple[str, object, object]], path: Path, title: s
     ax.set_title(title, fontsize=10)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8, loc="best")
+    return _save(plt, fig, path)
+
+
+def _save(plt, fig, path) -> Path:
     fig.tight_layout()
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -102,9 +106,4 @@ def spine_figure(traj, path: Path, title: str = "", seconds: float = 4.0, skip_s
     ax.set_yticks([])
     ax.set_xlabel("time (s)")
     ax.set_title(title or "lateral spine angles, head (top) to tail", fontsize=10)
-    fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path)
-    plt.close(fig)
-    return path
+    return _save(plt, fig, path)

@@ -125,6 +125,9 @@ class Simulator:
             self.cvel, self.subtree_com = b.bind("cvel"), b.bind("subtree_com")
             self.xipos = b.bind("xipos")
         self.rows = nsim * world.n_creatures
+        n = world.n_creatures
+        self._other_roots = np.array([[world.root_body[j] for j in range(n) if j != k] for k in range(n)],
+                                     dtype=np.int64).reshape(n, max(n - 1, 0))
         c = cfg.cpg
         self.cpg = CPG(self.rows, world.n_dof, c.a, c.tr, c.ta, c.inhibitors, world.dt, c.dt_substeps,
                        c.output_scale)
@@ -144,11 +147,9 @@ class Simulator:
         lights = np.broadcast_to(static[:, None], (p.n, n) + static.shape[1:])
         if n == 1:
             return lights
-        pos = self.xpos[p.sims][:, w.root_body]  # (n, ncre, 3)
+        # others[k] = the creatures other than k, as a fixed (ncre, ncre - 1) table of root bodies
         others = np.empty((p.n, n, n - 1, 5))
-        for k in range(n):  # n is the creature count, not the population: a handful
-            idx = [j for j in range(n) if j != k]
-            others[:, k, :, :3] = pos[:, idx]
+        others[..., :3] = self.xpos[p.sims][:, self._other_roots]
         others[..., 3] = w.scenario.perceive_brightness
         others[..., 4] = w.scenario.perceive_radius * w.creature.length_m
         return np.concatenate([lights, others], axis=2)

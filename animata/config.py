@@ -71,6 +71,9 @@ class CPGSection:
     output_scale: float = 0.03  # torque = gear * tanh((y - z) / output_scale)
     dt_substeps: int = 4  # Euler substeps of the CPG per control period
     motor_synapses: bool = True  # evolved CPG-to-actuator weights (animata/control/controller.py)
+    # Extension, 0 = off (the paper): > 0 adds one ANN output per DOF, a posture offset o in
+    # [-posture, posture] inside the torque's tanh, so that sensors can bend the body (steer).
+    posture: float = 0.0
 
 
 @dataclass
@@ -169,6 +172,7 @@ def validate(cfg: Config) -> Config:
     need(cfg.cpg.inhibitors >= 0 and cfg.cpg.inhibitors % 2 == 0, f"cpg.inhibitors must be even and >= 0, got {cfg.cpg.inhibitors}")
     need(cfg.cpg.b_max >= cfg.cpg.b_min >= 0, "cpg.b_min must be in [0, b_max]")
     need(cfg.cpg.g_max > 0 and cfg.cpg.output_scale > 0, "cpg.g_max and cpg.output_scale must be > 0")
+    need(0.0 <= cfg.cpg.posture <= 5.0, f"cpg.posture must be in [0, 5], got {cfg.cpg.posture}")
     need(cfg.cpg.dt_substeps >= 1, f"cpg.dt_substeps must be >= 1, got {cfg.cpg.dt_substeps}")
     need(cfg.sensors.omega_max > 0, f"sensors.omega_max must be > 0, got {cfg.sensors.omega_max}")
     need(cfg.cmaes.sigma0 > 0, f"cmaes.sigma0 must be > 0, got {cfg.cmaes.sigma0}")

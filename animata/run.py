@@ -384,6 +384,8 @@ def _config_sha(cfg: Config) -> str:
     d = cfg.to_dict()
     for k in ("generations", "workers", "engine"):  # may change on resume without changing results
         d["run"].pop(k)
+    if not d["cpg"].get("posture"):  # added later, off by default: runs made before it still resume
+        d["cpg"].pop("posture", None)
     return hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()
 
 

@@ -30,3 +30,28 @@ def test_cpg_rows_are_independent_of_batch_size():
     ref = run(50)
     for r in (1, 2, 5, 49):
         assert np.array_equal(run(r), ref[:, -r:]), r
+
+
+def test_water_forces_of_a_simulation_do_not_depend_on_its_batch():
+    """The salamander in water, 48 perturbed states: forces computed together equal, bit for bit,
+    the same states computed one by one (a BLAS product summing per body did not)."""
+    import mujoco
+    from mujoco import batch as mjbatch
+
+    from animata import config
+    from animata.run import world_for
+    from animata.world.water import Water
+    world = world_for(config.build("quick", overrides={"run": {"scenario": "water"}}))
+    m, n = world.model, 48
+    water = Water(m, world.scenario.water_surface, bodies=world.creature_bodies.ravel().tolist())
+    rng = np.random.default_rng(3)
+    b = mjbatch.Batch(m, n, 1)
+    b.bind("qpos")[:] = world.initial_qpos(0)
+    b.bind("qpos")[:, 2] += rng.uniform(0.0, 1.5, n)  # some near or across the surface
+    b.bind("qvel")[:] = rng.normal(scale=0.5, size=(n, m.nv))
+    b.forward(stage=mujoco.mjtStage.mjSTAGE_VEL)
+    views = {k: b.bind(k) for k in ("geom_xpos", "geom_xmat", "xpos", "cvel", "subtree_com", "xipos")}
+    together = water.forces(**views)
+    apart = np.concatenate([water.forces(**{k: v[i:i + 1] for k, v in views.items()}) for i in range(n)])
+    assert np.abs(together).max() > 1.0
+    assert np.array_equal(together, apart)

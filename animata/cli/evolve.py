@@ -25,8 +25,27 @@ def add_parser(sub) -> None:
     p.add_argument("--resume", action="store_true", help="continue the run in --out from its checkpoint")
     p.add_argument("--force", action="store_true", help="overwrite a run already in --out")
     p.add_argument("--no-render", action="store_true", help="skip the video/viewer/glTF/plots at the end")
+    p.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
+                   help="any config key, VALUE in TOML syntax (e.g. --set cpg.posture=1.0); repeatable")
     p.add_argument("--no-progress", action="store_true")
     p.set_defaults(func=run)
+
+
+def parse_set(items: list[str]) -> dict:
+    """['cpg.posture=1.0', 'run.optimizer="ga"'] -> {'cpg': {'posture': 1.0}, ...}; bad ones refused."""
+    import tomllib
+    out: dict = {}
+    for item in items:
+        key, sep, text = item.partition("=")
+        section, dot, name = key.strip().partition(".")
+        if not sep or not dot or not section or not name or "." in name:
+            raise UserError(f"--set {item!r}: expected SECTION.KEY=VALUE, e.g. cpg.posture=1.0")
+        try:
+            value = tomllib.loads(f"v = {text.strip()}")["v"]
+        except tomllib.TOMLDecodeError:
+            value = text.strip()  # a bare word is a string: --set run.optimizer=cmaes
+        out.setdefault(section, {})[name] = value
+    return out
 
 
 def overrides_from(args) -> dict:
@@ -40,6 +59,8 @@ def overrides_from(args) -> dict:
             o.setdefault(section, {})[name] = v
     if args.creature:
         o["run"]["creature"] = str(Path(args.creature).resolve())
+    for section, vals in parse_set(getattr(args, "set", [])).items():
+        o.setdefault(section, {}).update(vals)
     return o
 
 

@@ -4,7 +4,11 @@ Layout: the layers' weight matrices (n_out, n_in + 1), bias last, flattened row 
 concatenated. A row is one neuron's incoming synapses, so the crossover of section 3 (swap the
 synapses of one output neuron) is a swap of one contiguous slice.
 ANN inputs (Table 2): for each sensor S_L, S_I, S_P; then for each DOF cos(theta_A), omega_A/omega_max.
-ANN outputs: g_i for each DOF, then b_i for each DOF (the CPG parameters of eq. 6).
+ANN outputs: g_i for each DOF, then b_i for each DOF (the CPG parameters of eq. 6), then, with
+`posture=True` (config `cpg.posture` > 0, an extension of the paper), one posture offset o_i per
+DOF that shifts the CPG's output: torque_i = gear_i * w_i * tanh((y_i - z_i) / scale + o_i).
+The paper's two parameters only change a joint's amplitude and rate around its rest, and y - z
+is zero-mean, so without o_i no sensor can make the body hold a bend (steer) (docs/paper.md).
 Motor synapses (section 3: "the GA optimizes synaptic weights of ANNs and CPGs"): with
 `motor=True` the genome ends with one weight w_i in [-1, 1] per DOF from CPG neuron i to its
 actuator, torque_i = gear_i * w_i * tanh((y_i - z_i) / scale). It lets evolution choose each
@@ -24,6 +28,7 @@ class Layout:
     n_dof: int
     hidden: int
     motor: bool = True
+    posture: bool = False
 
     @property
     def n_inputs(self) -> int:
@@ -31,7 +36,7 @@ class Layout:
 
     @property
     def n_outputs(self) -> int:
-        return 2 * self.n_dof
+        return (3 if self.posture else 2) * self.n_dof
 
     @property
     def shapes(self) -> list[tuple[int, int]]:
@@ -52,6 +57,16 @@ class Layout:
         if not self.motor:
             return np.ones((len(genomes), self.n_dof))
         return genomes[:, self.n_ann_genes:]
+
+    def cpg_parameters(self, out: np.ndarray, cpg) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+        """ANN outputs v in (0, 1), (rows, n_outputs) -> g, b (and the posture offsets o, else None).
+
+        cpg: the config's CPG section (g_max, b_min, b_max, posture)."""
+        n = self.n_dof
+        g = cpg.g_max * out[:, :n]
+        b = cpg.b_min + (cpg.b_max - cpg.b_min) * out[:, n:2 * n]
+        o = cpg.posture * (2.0 * out[:, 2 * n:] - 1.0) if self.posture else None
+        return g, b, o
 
     def unpack(self, genomes: np.ndarray) -> list[np.ndarray]:
         """(m, n_genes) -> per-layer weights (m, n_out, n_in + 1), views where possible."""

@@ -68,10 +68,12 @@ class CPG:
         """Eq. (8)."""
         return np.maximum(self.x, 0.0)
 
-    def step(self, g: np.ndarray, b: np.ndarray, rows: slice = slice(None)) -> np.ndarray:
+    def step(self, g: np.ndarray, b: np.ndarray, rows: slice = slice(None),
+             offset: np.ndarray | None = None) -> np.ndarray:
         """Advance one control period with parameters g, b (rows, n); return the torque signal in (-1, 1).
 
-        rows: the state rows to advance (a slice: the others are left as they are)."""
+        rows: the state rows to advance (a slice: the others are left as they are).
+        offset: optional posture offsets o (rows, n) added inside the tanh (cpg.posture)."""
         x, z, h = self.x[rows], self.z[rows], self.h
         for _ in range(self.substeps):
             y = np.maximum(x, 0.0)
@@ -80,4 +82,5 @@ class CPG:
             dz = (y - z) / self.ta  # eq. (7)
             x += h * dx
             z += h * dz
-        return np.tanh((np.maximum(x, 0.0) - z) / self.scale)
+        u = (np.maximum(x, 0.0) - z) / self.scale
+        return np.tanh(u if offset is None else u + offset)

@@ -173,8 +173,8 @@ def _naive_episode(task) -> tuple[float, float]:
         v = np.concatenate([np.stack([s_l, s_i, s_p], axis=-1).ravel(), cos_a, om])
         for W in weights:  # eq. (4)-(5), one neuron layer at a time
             v = ann.sigmoid(W[:, :-1] @ v + W[:, -1], cfg.ann.temperature)
-        n = w.n_dof
-        torque = cpg.step(c.g_max * v[None, :n], c.b_min + (c.b_max - c.b_min) * v[None, n:])[0] * motor
+        g, b, o = lay.cpg_parameters(v[None], c)
+        torque = cpg.step(g, b, offset=o)[0] * motor
         d.ctrl[act] = torque
         if water is not None:
             d.xfrc_applied[:] = water.forces(d.geom_xpos[None], d.geom_xmat[None], d.xpos[None],

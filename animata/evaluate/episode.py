@@ -80,7 +80,7 @@ def limit_blas_threads(n: int = 1) -> bool:
 
 
 def layout_for(world: World, cfg: Config) -> Layout:
-    return Layout(world.n_sensors, world.n_dof, cfg.ann.hidden, cfg.cpg.motor_synapses)
+    return Layout(world.n_sensors, world.n_dof, cfg.ann.hidden, cfg.cpg.motor_synapses, cfg.cpg.posture > 0)
 
 
 @dataclass
@@ -185,11 +185,9 @@ class Simulator:
         cos_a, om = sensors.joint_inputs(angle, omega, self.cfg.sensors.omega_max)
         inputs = np.concatenate([reading.reshape(rows, -1), cos_a, om], axis=1)
         out = ann.forward(weights, inputs, self.cfg.ann.temperature)
-        n = w.n_dof
-        g = c.g_max * out[:, :n]
-        b = c.b_min + (c.b_max - c.b_min) * out[:, n:]
+        g, b, o = self.layout.cpg_parameters(out, c)
         motor = self.motor[p.rows] if motor is None else motor
-        return self.cpg.step(g, b, p.rows) * motor, angle
+        return self.cpg.step(g, b, p.rows, o) * motor, angle
 
     # -- an episode ---------------------------------------------------------------------------
     def run(self, genomes: np.ndarray, patterns: list[int], steps: int, recorder=None) -> EpisodeResult:

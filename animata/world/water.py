@@ -261,11 +261,17 @@ class Water:
             qT[i] = mat.reshape(3, 3).T
         self.b_geomquatT = qT
         self.b_ipos = np.asarray(m.body_ipos, dtype=float)[self.b_list]
-        # element -> row of b_list, and the (nb, ne) one-hot that sums elements per body
+        # element -> row of b_list
         pos = {b: i for i, b in enumerate(self.b_list)}
         self.e_brow = np.array([pos[b] for b in self.e_body], dtype=int)
-        self._sum = np.zeros((len(self.b_list), ne))
-        self._sum[self.e_brow, np.arange(ne)] = 1.0
+        # Per-body sums in a fixed order: slot k of body row i is its k-th element (index ne, a
+        # zero column, pads short bodies). A BLAS product may block its sums by the number of
+        # rows, which would make a simulation's forces depend on its batch size by an ulp.
+        counts = np.bincount(self.e_brow, minlength=len(self.b_list))
+        self._slots = np.full((len(self.b_list), max(int(counts.max(initial=0)), 1)), ne, dtype=int)
+        for i in range(len(self.b_list)):
+            members = np.flatnonzero(self.e_brow == i)
+            self._slots[i, :len(members)] = members
 
     # ---------------------------------------------------------------- queries
     def submerged(self, points: np.ndarray) -> np.ndarray:
@@ -378,8 +384,16 @@ class Water:
         """Submerged volume (nsim, nbody) of each body, m^3."""
         fv = self.submerged_fraction(geom_xpos, geom_xmat) * self.e_vol
         out = np.zeros((fv.shape[0], self.nbody))
-        out[:, self.b_list] = fv @ self._sum.T
+        out[:, self.b_list] = self._per_body(fv)
         return out
+
+    def _per_body(self, x: np.ndarray) -> np.ndarray:
+        """(..., ne) element values -> (..., nb) per-body sums, each added in a fixed order."""
+        padded = np.concatenate([x, np.zeros(x.shape[:-1] + (1,))], axis=-1)
+        acc = padded[..., self._slots[:, 0]]
+        for k in range(1, self._slots.shape[1]):
+            acc += padded[..., self._slots[:, k]]
+        return acc
 
     def forces(self, geom_xpos, geom_xmat, xpos, cvel, subtree_com, xipos=None) -> np.ndarray:
         """xfrc_applied (nsim, nbody, 6) from the batch views.
@@ -408,7 +422,5 @@ class Water:
         com_e = com[:, self.e_brow].transpose(0, 2, 1)  # (nsim, 3, ne)
         T = _cross(p - com_e, F) + tau
         FT = np.concatenate([F, T], axis=1)  # (nsim, 6, ne)
-        # per-body sums as one matrix product: (nsim*6, ne) @ (ne, nb)
-        summed = FT.reshape(nsim * 6, self.nelem) @ self._sum.T
-        out[:, self.b_list] = summed.reshape(nsim, 6, -1).transpose(0, 2, 1)
+        out[:, self.b_list] = self._per_body(FT).transpose(0, 2, 1)  # (nsim, nb, 6)
         return out

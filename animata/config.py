@@ -57,6 +57,9 @@ class EpisodeSection:
 class ANNSection:
     hidden: int = 8  # hidden sigmoid neurons; 0 = inputs connect straight to the outputs
     temperature: float = 4.0  # T of eq. (5); paper gives no value (docs/paper.md)
+    # Extension, 1 = the paper: the ANN reads S_L times this gain (the fitness's L keeps S_L).
+    # With weights in [-1, 1] and T = 4 the light can move an output by a few percent at most.
+    light_gain: float = 1.0
 
 
 @dataclass
@@ -167,6 +170,7 @@ def validate(cfg: Config) -> Config:
     need(cfg.episode.integrator in ("", "implicitfast", "implicit", "euler", "rk4"),
          f"episode.integrator must be implicitfast, implicit, euler or rk4, got {cfg.episode.integrator!r}")
     need(cfg.ann.hidden >= 0, f"ann.hidden must be >= 0, got {cfg.ann.hidden}")
+    need(0.0 < cfg.ann.light_gain <= 100.0, f"ann.light_gain must be in (0, 100], got {cfg.ann.light_gain}")
     need(cfg.ann.temperature > 0, f"ann.temperature must be > 0, got {cfg.ann.temperature}")
     need(cfg.cpg.tr > 0 and cfg.cpg.ta > 0, "cpg.tr and cpg.ta must be > 0")
     need(cfg.cpg.inhibitors >= 0 and cfg.cpg.inhibitors % 2 == 0, f"cpg.inhibitors must be even and >= 0, got {cfg.cpg.inhibitors}")

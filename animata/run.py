@@ -384,8 +384,11 @@ def _config_sha(cfg: Config) -> str:
     d = cfg.to_dict()
     for k in ("generations", "workers", "engine"):  # may change on resume without changing results
         d["run"].pop(k)
-    if not d["cpg"].get("posture"):  # added later, off by default: runs made before it still resume
+    # added later with neutral defaults: runs made before them still resume
+    if not d["cpg"].get("posture"):
         d["cpg"].pop("posture", None)
+    if d["ann"].get("light_gain", 1.0) == 1.0:
+        d["ann"].pop("light_gain", None)
     return hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()
 
 

@@ -112,6 +112,7 @@ def cases(t: Path, run: Path) -> list[tuple[str, list, str]]:
         ("--set of an unknown key", [*ev, "--set", "cpg.postur=1.0", *force], "unknown config key 'cpg.postur'"),
         ("--set with a value of the wrong type", [*ev, "--set", "cpg.posture=strong", *force],
          "'cpg.posture' must be float"),
+        ("light gain out of range", [*ev, "--set", "ann.light_gain=0", *force], "ann.light_gain must be in (0, 100]"),
         ("posture offset out of range", [*ev, "--set", "cpg.posture=-1", *force], "cpg.posture must be in [0, 5]"),
         ("unknown integrator", [*ev, "--config", f["bad_integrator.toml"], *force], "episode.integrator must be"),
         ("non-integer option", [*ev, "--population", "many", *force], "invalid int value: 'many'"),

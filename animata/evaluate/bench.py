@@ -170,7 +170,7 @@ def _naive_episode(task) -> tuple[float, float]:
                if water is not None else np.zeros_like(s_l))
         angle, omega = d.qpos[w.dof_qpos[0]], d.qvel[w.dof_qvel[0]]
         cos_a, om = sensors.joint_inputs(angle, omega, cfg.sensors.omega_max)
-        v = np.concatenate([np.stack([s_l, s_i, s_p], axis=-1).ravel(), cos_a, om])
+        v = np.concatenate([np.stack([cfg.ann.light_gain * s_l, s_i, s_p], axis=-1).ravel(), cos_a, om])
         for W in weights:  # eq. (4)-(5), one neuron layer at a time
             v = ann.sigmoid(W[:, :-1] @ v + W[:, -1], cfg.ann.temperature)
         g, b, o = lay.cpg_parameters(v[None], c)

@@ -128,6 +128,7 @@ class Simulator:
         n = world.n_creatures
         self._other_roots = np.array([[world.root_body[j] for j in range(n) if j != k] for k in range(n)],
                                      dtype=np.int64).reshape(n, max(n - 1, 0))
+        self.input_gain = np.array([cfg.ann.light_gain, 1.0, 1.0])  # per reading: S_L, S_I, S_P
         c = cfg.cpg
         self.cpg = CPG(self.rows, world.n_dof, c.a, c.tr, c.ta, c.inhibitors, world.dt, c.dt_substeps,
                        c.output_scale)
@@ -183,7 +184,8 @@ class Simulator:
         angle = self.qpos[p.sims][:, w.dof_qpos].reshape(rows, -1)
         omega = self.qvel[p.sims][:, w.dof_qvel].reshape(rows, -1)
         cos_a, om = sensors.joint_inputs(angle, omega, self.cfg.sensors.omega_max)
-        inputs = np.concatenate([reading.reshape(rows, -1), cos_a, om], axis=1)
+        sensed = reading * self.input_gain  # S_L x ann.light_gain (x 1.0 is exact: the paper's inputs)
+        inputs = np.concatenate([sensed.reshape(rows, -1), cos_a, om], axis=1)
         out = ann.forward(weights, inputs, self.cfg.ann.temperature)
         g, b, o = self.layout.cpg_parameters(out, c)
         motor = self.motor[p.rows] if motor is None else motor

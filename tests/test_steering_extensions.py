@@ -1,5 +1,6 @@
-"""The posture extension (cpg.posture > 0): an ANN output per DOF that offsets the CPG's torque,
-so the body can hold a bend and turn. Off by default (the paper's controller)."""
+"""The two steering extensions, both off by default (the paper's controller):
+cpg.posture > 0, an ANN output per DOF that offsets the CPG's torque so the body can hold a bend;
+ann.light_gain != 1, the optical reading S_L amplified on its way into the ANN (not in the fitness)."""
 import numpy as np
 import pytest
 
@@ -43,19 +44,41 @@ def test_posture_adds_one_ann_output_per_dof_and_maps_it_symmetrically():
     assert plain.cpg_parameters(v[:, :72], cpg)[2] is None
 
 
-def test_posture_off_keeps_the_config_hash_of_older_runs():
-    """Runs made before the key existed still resume: posture = 0 does not enter the hash."""
+def test_neutral_extensions_keep_the_config_hash_of_older_runs():
+    """Runs made before the keys existed still resume: posture 0 and light gain 1 leave the hash alone."""
     cfg = config.build("quick")
     d = cfg.to_dict()
     d["cpg"].pop("posture")
+    d["ann"].pop("light_gain")
     older = config.from_dict(d, "older run")
     assert _config_sha(older) == _config_sha(cfg)
     assert _config_sha(config.build("quick", overrides={"cpg": {"posture": 1.0}})) != _config_sha(cfg)
+    assert _config_sha(config.build("quick", overrides={"ann": {"light_gain": 2.0}})) != _config_sha(cfg)
 
 
-def test_bad_posture_is_refused():
+def test_bad_posture_or_light_gain_is_refused():
     with pytest.raises(UserError, match="cpg.posture"):
         config.build("quick", overrides={"cpg": {"posture": -1.0}})
+    with pytest.raises(UserError, match="ann.light_gain"):
+        config.build("quick", overrides={"ann": {"light_gain": 0.0}})
+
+
+def test_light_gain_changes_what_the_ann_reads_not_the_fitness():
+    """Same genome, same pose: the first period's L (eq. 12, from S_L) is identical with gain 1
+    and 8, the torques differ, and gain 1 is bit for bit the paper's controller."""
+    base = {"run": {"scenario": "ground"}, "episode": {"steps": 1}}
+    cfgs = {g: config.build("quick", overrides={**base, "ann": {"light_gain": g}}) for g in (1.0, 8.0)}
+    paper = config.build("quick", overrides=base)
+    world = world_for(paper)
+    genome = np.random.default_rng(4).uniform(-1, 1, (1, layout_for(world, paper).n_genes))
+    out = {}
+    for key, cfg in (("paper", paper), *cfgs.items()):
+        sim = Simulator(world, cfg, 1, 1)
+        res = sim.run(genome, [2], 1)
+        out[key] = (res.L.copy(), sim.ctrl.copy())
+    assert np.array_equal(out["paper"][0], out[1.0][0]) and np.array_equal(out["paper"][1], out[1.0][1])
+    assert np.array_equal(out[1.0][0], out[8.0][0]) and out[1.0][0].sum() > 0.5  # the light is ahead
+    assert not np.array_equal(out[1.0][1], out[8.0][1])
 
 
 def _spine_yaw_angle(offset_sign: float, gain_bias: float, scenario: str, steps=240) -> float:

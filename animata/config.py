@@ -57,9 +57,10 @@ class EpisodeSection:
 class ANNSection:
     hidden: int = 8  # hidden sigmoid neurons; 0 = inputs connect straight to the outputs
     temperature: float = 4.0  # T of eq. (5); paper gives no value (docs/paper.md)
-    # Extension, 1 = the paper: the ANN reads S_L times this gain (the fitness's L keeps S_L).
-    # With weights in [-1, 1] and T = 4 the light can move an output by a few percent at most.
-    light_gain: float = 1.0
+    # The ANN reads S_L times this gain (the fitness's L keeps S_L); 1 = the literal inputs.
+    # With weights in [-1, 1] and T = 4 the light alone moves an output by a few percent at most,
+    # and evolution ignores it; 8 lets it matter (docs/paper.md, measured in docs/results.md).
+    light_gain: float = 8.0
 
 
 @dataclass
@@ -210,5 +211,15 @@ def build(preset: str = "paper", file: str | Path | None = None, overrides: dict
     return validate(cfg)
 
 
+# Keys added after runs were already being made, with the value that reproduces those runs. A
+# saved config.toml holds every key, so a missing one means a run made before the key existed.
+LEGACY = {("ann", "light_gain"): 1.0, ("cpg", "posture"): 0.0}
+
+
 def from_dict(values: dict, source: str) -> Config:
+    """A stored run's config (config.toml, checkpoint): keys it predates take their LEGACY value."""
+    values = {k: dict(v) if isinstance(v, dict) else v for k, v in values.items()}
+    for (section, key), old in LEGACY.items():
+        if isinstance(values.get(section), dict):
+            values[section].setdefault(key, old)
     return validate(apply(Config(), values, source))

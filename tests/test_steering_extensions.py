@@ -1,6 +1,7 @@
-"""The two steering extensions, both off by default (the paper's controller):
+"""The two steering extensions:
 cpg.posture > 0, an ANN output per DOF that offsets the CPG's torque so the body can hold a bend;
-ann.light_gain != 1, the optical reading S_L amplified on its way into the ANN (not in the fitness)."""
+ann.light_gain, the optical reading S_L amplified on its way into the ANN (not in the fitness):
+8 by default, 1 is the literal input."""
 import numpy as np
 import pytest
 
@@ -46,12 +47,14 @@ def test_posture_adds_one_ann_output_per_dof_and_maps_it_symmetrically():
 
 def test_neutral_extensions_keep_the_config_hash_of_older_runs():
     """Runs made before the keys existed still resume: posture 0 and light gain 1 leave the hash alone."""
-    cfg = config.build("quick")
+    cfg = config.build("quick", overrides={"ann": {"light_gain": 1.0}})
     d = cfg.to_dict()
     d["cpg"].pop("posture")
     d["ann"].pop("light_gain")
     older = config.from_dict(d, "older run")
+    assert older.ann.light_gain == 1.0 and older.cpg.posture == 0.0  # what that run ran with
     assert _config_sha(older) == _config_sha(cfg)
+    assert config.build("quick").ann.light_gain == 8.0  # a new run gets the current default
     assert _config_sha(config.build("quick", overrides={"cpg": {"posture": 1.0}})) != _config_sha(cfg)
     assert _config_sha(config.build("quick", overrides={"ann": {"light_gain": 2.0}})) != _config_sha(cfg)
 
@@ -65,10 +68,13 @@ def test_bad_posture_or_light_gain_is_refused():
 
 def test_light_gain_changes_what_the_ann_reads_not_the_fitness():
     """Same genome, same pose: the first period's L (eq. 12, from S_L) is identical with gain 1
-    and 8, the torques differ, and gain 1 is bit for bit the paper's controller."""
+    and 8, the torques differ, and gain 1 is bit for bit the literal controller (a run stored
+    before the key existed)."""
     base = {"run": {"scenario": "ground"}, "episode": {"steps": 1}}
     cfgs = {g: config.build("quick", overrides={**base, "ann": {"light_gain": g}}) for g in (1.0, 8.0)}
-    paper = config.build("quick", overrides=base)
+    d = config.build("quick", overrides=base).to_dict()
+    d["ann"].pop("light_gain")
+    paper = config.from_dict(d, "older run")
     world = world_for(paper)
     genome = np.random.default_rng(4).uniform(-1, 1, (1, layout_for(world, paper).n_genes))
     out = {}

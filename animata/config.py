@@ -58,9 +58,9 @@ class ANNSection:
     hidden: int = 8  # hidden sigmoid neurons; 0 = inputs connect straight to the outputs
     temperature: float = 4.0  # T of eq. (5); paper gives no value (docs/paper.md)
     # The ANN reads S_L times this gain (the fitness's L keeps S_L); 1 = the literal inputs.
-    # With weights in [-1, 1] and T = 4 the light alone moves an output by a few percent at most,
-    # and evolution ignores it; 8 lets it matter (docs/paper.md, measured in docs/results.md).
-    light_gain: float = 8.0
+    # With weights in [-1, 1] and T = 4 the light alone moves an output by under 5 %; a larger
+    # gain lets it matter more (docs/paper.md; measured per scenario in docs/results.md).
+    light_gain: float = 1.0
 
 
 @dataclass

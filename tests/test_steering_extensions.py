@@ -1,7 +1,7 @@
 """The two steering extensions:
 cpg.posture > 0, an ANN output per DOF that offsets the CPG's torque so the body can hold a bend;
-ann.light_gain, the optical reading S_L amplified on its way into the ANN (not in the fitness):
-8 by default, 1 is the literal input."""
+ann.light_gain != 1, the optical reading S_L amplified on its way into the ANN (not in the fitness).
+Both are off by default (the paper's literal controller)."""
 import numpy as np
 import pytest
 
@@ -53,8 +53,12 @@ def test_neutral_extensions_keep_the_config_hash_of_older_runs():
     d["ann"].pop("light_gain")
     older = config.from_dict(d, "older run")
     assert older.ann.light_gain == 1.0 and older.cpg.posture == 0.0  # what that run ran with
+    changed = config.Config()
+    changed.ann.light_gain = 8.0  # should the default ever change, stored runs keep their value
+    d8 = changed.to_dict()
+    d8["ann"].pop("light_gain")
+    assert config.from_dict(d8, "older run").ann.light_gain == 1.0
     assert _config_sha(older) == _config_sha(cfg)
-    assert config.build("quick").ann.light_gain == 8.0  # a new run gets the current default
     assert _config_sha(config.build("quick", overrides={"cpg": {"posture": 1.0}})) != _config_sha(cfg)
     assert _config_sha(config.build("quick", overrides={"ann": {"light_gain": 2.0}})) != _config_sha(cfg)
 

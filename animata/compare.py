@@ -89,6 +89,8 @@ def run_configs(scenario: str, optimizers: list[str], seeds: list[int], preset: 
     for o in optimizers:
         if o not in OPTIMIZERS:
             raise UserError(f"unknown optimizer {o!r} (known: {', '.join(OPTIMIZERS)})")
+    from animata.world import scenario as scenario_mod
+    defaults = scenario_mod.load(scenario).config
     out = []
     for o in optimizers:
         for s in seeds:
@@ -97,7 +99,7 @@ def run_configs(scenario: str, optimizers: list[str], seeds: list[int], preset: 
                                   (steps, "episode", "steps"), (workers, "run", "workers")):
                 if val is not None:
                     ov.setdefault(sec, {})[key] = val
-            out.append((o, int(s), config_mod.build(preset, file, ov)))
+            out.append((o, int(s), config_mod.build(preset, file, ov, scenario_defaults=defaults)))
     return out
 
 

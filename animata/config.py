@@ -199,11 +199,15 @@ def read_toml(path: str | Path) -> dict:
         raise UserError(f"malformed TOML in {p}: {e}") from None
 
 
-def build(preset: str = "paper", file: str | Path | None = None, overrides: dict | None = None) -> Config:
-    """Preset, then the config file, then command-line overrides; validated."""
+def build(preset: str = "paper", file: str | Path | None = None, overrides: dict | None = None,
+          scenario_defaults: dict | None = None) -> Config:
+    """Preset, then the scenario's own [config] defaults, then the config file, then command-line
+    overrides; validated."""
     if preset not in PRESETS:
         raise UserError(f"unknown preset '{preset}' (known: {', '.join(PRESETS)})")
     cfg = apply(Config(), PRESETS[preset], f"preset {preset}")
+    if scenario_defaults:
+        apply(cfg, scenario_defaults, "scenario [config]")
     if file is not None:
         apply(cfg, read_toml(file), str(file))
     if overrides:

@@ -68,6 +68,7 @@ def _files(t: Path) -> dict[str, Path]:
     w("malformed_scenario.toml", 'name = "broken"\n[[patterns]\nlights = []\n')
     w("nopattern_scenario.toml", 'name = "empty"\n')
     w("scenario_key.toml", 'name = "k"\n[world]\ngravityy = 9.8\n[[patterns]]\n')
+    w("scenario_config.toml", 'name = "c"\n[config.ann]\nlight_gian = 8.0\n[[patterns]]\n')
     snake = SNAKE.read_text()
     w("malformed.xml", snake[: len(snake) // 2])
     w("not_mjcf.xml", "<html><body>hello</body></html>\n")
@@ -123,6 +124,8 @@ def cases(t: Path, run: Path) -> list[tuple[str, list, str]]:
          "needs at least one [[patterns]]"),
         ("unknown scenario key", ["evolve", f["scenario_key.toml"], *SMALL, *force],
          "unknown scenario key 'world.gravityy'"),
+        ("unknown config key in a scenario's [config]", ["evolve", f["scenario_config.toml"], *SMALL, *force],
+         "unknown config key 'ann.light_gian'"),
         ("creature file missing", [*ev, "--creature", t / "nowhere.xml", *force], "file not found"),
         ("malformed creature XML", [*ev, "--creature", f["malformed.xml"], *force], "malformed XML"),
         ("creature not MJCF", [*ev, "--creature", f["not_mjcf.xml"], *force], "not an MJCF file"),

@@ -139,3 +139,13 @@ def test_a_posture_run_replays_to_the_fitness_it_was_selected_with(tmp_path):
     for p in range(4):
         _, traj = replay_run(tmp_path / "r", p)
         assert traj.meta["pattern_fitness"] == best["pattern_fitness"][p]
+
+
+def test_a_scenario_sets_its_own_config_defaults_and_the_command_line_wins():
+    from animata.world import scenario as scenario_mod
+    swarm, ground = scenario_mod.load("swarm"), scenario_mod.load("ground")
+    assert swarm.config == {"ann": {"light_gain": 8.0}} and ground.config == {}
+    assert config.build("quick", scenario_defaults=swarm.config).ann.light_gain == 8.0
+    assert config.build("quick", scenario_defaults=ground.config).ann.light_gain == 1.0
+    given = config.build("quick", overrides={"ann": {"light_gain": 2.0}}, scenario_defaults=swarm.config)
+    assert given.ann.light_gain == 2.0

@@ -69,10 +69,11 @@ def run(args) -> int:
     from animata.world import scenario as scenario_mod
     if args.resume and args.force:
         raise UserError("--resume and --force contradict each other; choose one")
-    if not args.resume:  # a resumed run uses its own copy of a scenario file
-        scenario_mod.load(args.scenario)  # unknown scenario: refuse before anything is written
+    defaults = None
+    if not args.resume:  # a resumed run uses its own copy of a scenario file and its stored config
+        defaults = scenario_mod.load(args.scenario).config  # unknown scenario: refused before anything is written
     overrides = overrides_from(args)
-    cfg = config.build(args.preset or "paper", args.config, overrides)
+    cfg = config.build(args.preset or "paper", args.config, overrides, scenario_defaults=defaults)
     # what the user asked for explicitly: on --resume, anything that contradicts the run is refused
     explicit: dict = {}
     for part in ((config.PRESETS.get(args.preset, {}) if args.preset else {}),

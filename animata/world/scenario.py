@@ -9,6 +9,8 @@ Fields (all documented in docs/scenarios.md):
                (the start patterns of eq. 13; start_z absent = the creature file's root height)
   [[obstacles]] shape (box | cylinder | sphere), pos, size, brightness (a negative light at its centre),
                falloff (m; 0 = eq. 1 exactly, > 0 scales Br by min(1, (falloff / r)^2))
+  [config.SECTION] config defaults this world asks for (e.g. [config.ann] light_gain = 8.0):
+               applied after the preset, before --config and the command line
 """
 from __future__ import annotations
 
@@ -67,6 +69,7 @@ class Scenario:
     patterns: list[Pattern] = field(default_factory=list)
     obstacles: list[Solid] = field(default_factory=list)
     source: str = ""
+    config: dict = field(default_factory=dict)  # {section: {key: value}} config defaults of this world
 
     @property
     def has_water(self) -> bool:
@@ -79,7 +82,7 @@ class Scenario:
         return out
 
 
-_TOP = {"name", "description", "world", "creatures", "patterns", "obstacles"}
+_TOP = {"name", "description", "world", "creatures", "patterns", "obstacles", "config"}
 _WORLD = {"gravity", "air_density", "air_viscosity", "floor", "floor_friction", "floor_size", "water_surface", "terrain"}
 _CREATURES = {"count", "layout", "spacing", "perceive_brightness", "perceive_radius"}
 _PATTERN = {"name", "start", "start_z", "yaw_deg", "lights"}
@@ -190,6 +193,12 @@ def parse(data: dict, src: str) -> Scenario:
                                    _num(p.get("yaw_deg", 0.0), f"{where}.yaw_deg", src), lights,
                                    None if sz is None else _num(sz, f"{where}.start_z", src)))
     sc.obstacles = [_solid(o, f"obstacles[{i}]", src) for i, o in enumerate(data.get("obstacles", []))]
+    cfg = data.get("config", {})
+    if not isinstance(cfg, dict) or not all(isinstance(v, dict) for v in cfg.values()):
+        raise UserError(f"{src}: 'config' must hold tables like [config.ann] (config sections)")
+    from animata import config as config_mod
+    config_mod.apply(config_mod.Config(), cfg, f"{src} [config]")  # unknown keys or types: refused now
+    sc.config = cfg
     return sc
 
 

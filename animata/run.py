@@ -384,11 +384,10 @@ def _config_sha(cfg: Config) -> str:
     d = cfg.to_dict()
     for k in ("generations", "workers", "engine"):  # may change on resume without changing results
         d["run"].pop(k)
-    # added later with neutral defaults: runs made before them still resume
-    if not d["cpg"].get("posture"):
-        d["cpg"].pop("posture", None)
-    if d["ann"].get("light_gain", 1.0) == 1.0:
-        d["ann"].pop("light_gain", None)
+    # keys added later: at the value older runs ran with they stay out, so those runs still resume
+    for (section, key), old in config_mod.LEGACY.items():
+        if d[section].get(key) == old:
+            d[section].pop(key)
     return hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()
 
 

@@ -19,6 +19,7 @@ from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
 
+from animata import config as config_mod
 from animata.config import read_toml
 from animata.errors import UserError
 
@@ -196,7 +197,6 @@ def parse(data: dict, src: str) -> Scenario:
     cfg = data.get("config", {})
     if not isinstance(cfg, dict) or not all(isinstance(v, dict) for v in cfg.values()):
         raise UserError(f"{src}: 'config' must hold tables like [config.ann] (config sections)")
-    from animata import config as config_mod
     config_mod.apply(config_mod.Config(), cfg, f"{src} [config]")  # unknown keys or types: refused now
     sc.config = cfg
     return sc

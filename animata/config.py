@@ -36,6 +36,12 @@ class GASection:
     elite: int = 2  # best individuals copied unchanged (paper silent; see docs/paper.md)
     tournament: int = 3  # tournament size for parent selection (paper silent)
     init_range: float = 1.0  # initial genes ~ U[-init_range, init_range]
+    # Reading of the paper's mutation (docs/paper.md, "Mutation"): "gene" = every gene is replaced
+    # with probability P_M; "chromosome" = each child, with probability P_M, gets one gene replaced;
+    # "genes" = each child gets on average `mutation_genes` genes replaced (a rate per gene of
+    # mutation_genes / n_genes, independent of the genome's size).
+    mutation: str = "gene"
+    mutation_genes: float = 4.0
 
 
 @dataclass
@@ -59,8 +65,12 @@ class ANNSection:
     temperature: float = 4.0  # T of eq. (5); paper gives no value (docs/paper.md)
     # The ANN reads S_L times this gain (the fitness's L keeps S_L); 1 = the literal inputs.
     # With weights in [-1, 1] and T = 4 the light alone moves an output by under 5 %; a larger
-    # gain lets it matter more (docs/paper.md; measured per scenario in docs/results.md).
-    light_gain: float = 1.0
+    # gain lets it matter more (docs/paper.md, "Sight steers"; 1 in `literal`).
+    light_gain: float = 8.0
+    # "raw" = Table 2's inputs as they are; "centred" = each input minus its value in the upright
+    # rest pose (S_I - 1, cos(theta_A) - 1), so that near-constant inputs do not act as a large
+    # random bias that drowns the light (docs/paper.md, "ANN inputs").
+    inputs: str = "centred"
 
 
 @dataclass
@@ -75,9 +85,12 @@ class CPGSection:
     output_scale: float = 0.03  # torque = gear * tanh((y - z) / output_scale)
     dt_substeps: int = 4  # Euler substeps of the CPG per control period
     motor_synapses: bool = True  # evolved CPG-to-actuator weights (animata/control/controller.py)
-    # Extension, 0 = off (the paper): > 0 adds one ANN output per DOF, a posture offset o in
-    # [-posture, posture] inside the torque's tanh, so that sensors can bend the body (steer).
-    posture: float = 0.0
+    # Extension (0 = off, as in `literal`): > 0 adds one ANN output per DOF, a posture offset o
+    # in [-posture, posture] inside the torque's tanh, so that sensors can bend the body (steer).
+    posture: float = 1.0
+    # Two CPG-to-actuator synapses per DOF that mix each neuron's output with its quadrature, so
+    # each joint gets its own phase (animata/control/cpg.py); replaces motor_synapses when true.
+    phase_synapses: bool = True
 
 
 @dataclass
@@ -103,16 +116,35 @@ class Config:
         return tomli_w.dumps(self.to_dict())
 
 
+# The controller this project shipped before sight could steer, value for value (docs/paper.md,
+# "Sight steers"): raw inputs, T = 4, the light at gain 1, no posture offsets, one motor synapse
+# per DOF, per-gene mutation. Kept runnable so the comparison can always be rerun.
+LITERAL_CONTROLLER = {
+    "ann": {"inputs": "raw", "light_gain": 1.0},
+    "cpg": {"posture": 0.0, "phase_synapses": False},
+    "ga": {"mutation": "gene"},
+}
+_QUICK_BUDGET = {"run": {"generations": 30}, "ga": {"population": 48}, "episode": {"steps": 600}}
+
+
+def _merge(*parts: dict) -> dict:
+    out: dict = {}
+    for p in parts:
+        for section, vals in p.items():
+            out.setdefault(section, {}).update(vals)
+    return out
+
+
 PRESETS: dict[str, dict] = {
-    # Tables 4-5 exactly: population 200, P_M 0.05, P_C 0.1, 1/60 s, 3000 steps.
-    # The paper does not give the number of generations; 100 is our choice (docs/paper.md).
+    # Tables 3-5 exactly: population 200, P_M 0.05, P_C 0.1, 1/60 s, 3000 steps; the readings
+    # of what the paper leaves open are the defaults above (docs/paper.md). The paper does not
+    # give the number of generations; 100 is our choice.
     "paper": {},
     # Reduced so that a 2-core machine shows locomotion in a few minutes (docs/paper.md).
-    "quick": {
-        "run": {"generations": 30},
-        "ga": {"population": 48},
-        "episode": {"steps": 600},
-    },
+    "quick": _QUICK_BUDGET,
+    # The quick and paper budgets with the literal controller, for side-by-side comparisons.
+    "literal": _merge(_QUICK_BUDGET, LITERAL_CONTROLLER),
+    "paper-literal": LITERAL_CONTROLLER,
 }
 
 
@@ -160,6 +192,10 @@ def validate(cfg: Config) -> Config:
     need(0 <= cfg.ga.elite < cfg.ga.population, f"ga.elite must be in [0, population), got {cfg.ga.elite}")
     need(cfg.ga.tournament >= 1, f"ga.tournament must be >= 1, got {cfg.ga.tournament}")
     need(cfg.ga.init_range > 0, f"ga.init_range must be > 0, got {cfg.ga.init_range}")
+    need(cfg.ga.mutation in ("gene", "chromosome", "genes"),
+         f"ga.mutation must be 'gene', 'chromosome' or 'genes', got {cfg.ga.mutation!r}")
+    need(cfg.ga.mutation_genes > 0, f"ga.mutation_genes must be > 0, got {cfg.ga.mutation_genes}")
+    need(cfg.ann.inputs in ("raw", "centred"), f"ann.inputs must be 'raw' or 'centred', got {cfg.ann.inputs!r}")
     need(cfg.run.generations >= 1, f"run.generations must be >= 1, got {cfg.run.generations}")
     need(cfg.run.workers >= 0, f"run.workers must be >= 0, got {cfg.run.workers}")
     need(cfg.run.optimizer in ("ga", "cmaes"), f"run.optimizer must be 'ga' or 'cmaes', got {cfg.run.optimizer!r}")
@@ -217,7 +253,8 @@ def build(preset: str = "paper", file: str | Path | None = None, overrides: dict
 
 # Keys added after runs were already being made, with the value that reproduces those runs. A
 # saved config.toml holds every key, so a missing one means a run made before the key existed.
-LEGACY = {("ann", "light_gain"): 1.0, ("cpg", "posture"): 0.0}
+LEGACY = {("ann", "light_gain"): 1.0, ("cpg", "posture"): 0.0, ("ann", "inputs"): "raw",
+          ("cpg", "phase_synapses"): False, ("ga", "mutation"): "gene", ("ga", "mutation_genes"): 4.0}
 
 
 def from_dict(values: dict, source: str) -> Config:

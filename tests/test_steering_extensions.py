@@ -47,7 +47,7 @@ def test_posture_adds_one_ann_output_per_dof_and_maps_it_symmetrically():
 
 def test_neutral_extensions_keep_the_config_hash_of_older_runs():
     """Runs made before the keys existed still resume: posture 0 and light gain 1 leave the hash alone."""
-    cfg = config.build("quick", overrides={"ann": {"light_gain": 1.0}})
+    cfg = config.build("literal")  # every extension at its neutral value
     d = cfg.to_dict()
     d["cpg"].pop("posture")
     d["ann"].pop("light_gain")
@@ -132,7 +132,7 @@ def test_a_posture_run_replays_to_the_fitness_it_was_selected_with(tmp_path):
     from animata.run import evolve
     cfg = config.build("quick", overrides={"run": {"generations": 2, "seed": 5, "scenario": "water"},
                                            "ga": {"population": 6}, "episode": {"steps": 40},
-                                           "cpg": {"posture": 1.0}})
+                                           "cpg": {"posture": 1.0, "phase_synapses": False}})
     evolve(cfg, tmp_path / "r", progress=False)
     best = json.loads((tmp_path / "r" / "best.json").read_text())
     assert best["n_genes"] == layout_for(world_for(cfg), cfg).n_genes == 1316 + 36 * 9
@@ -146,6 +146,6 @@ def test_a_scenario_sets_its_own_config_defaults_and_the_command_line_wins():
     swarm, ground = scenario_mod.load("swarm"), scenario_mod.load("ground")
     assert swarm.config == {"ann": {"light_gain": 8.0}} and ground.config == {}
     assert config.build("quick", scenario_defaults=swarm.config).ann.light_gain == 8.0
-    assert config.build("quick", scenario_defaults=ground.config).ann.light_gain == 1.0
+    assert config.build("quick", scenario_defaults=ground.config).ann.light_gain == config.ANNSection().light_gain
     given = config.build("quick", overrides={"ann": {"light_gain": 2.0}}, scenario_defaults=swarm.config)
     assert given.ann.light_gain == 2.0

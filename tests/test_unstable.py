@@ -4,8 +4,8 @@ non-finite state) gives its individual the worst fitness (-inf), is counted in h
 
 The unstable setup is real, not simulated: the example snake with every motor's gear (peak
 torque) raised to 30 N*m, the explicit Euler integrator and one physics substep per control
-period. Most of a random population (6 of 8 at seed 0) blows up within a few steps: caught
-by MuJoCo's warnings or by the speed limit episode.max_speed."""
+period. Most of a random population of the literal controller (6 of 8 at seed 0) blows up within
+a few steps: caught by MuJoCo's warnings or by the speed limit episode.max_speed."""
 from __future__ import annotations
 
 import csv
@@ -37,7 +37,7 @@ def test_diverging_individuals_get_minus_inf(unstable):
     from animata.evaluate.local import LocalEvaluator
     from animata.run import make_optimizer, world_for
     cfg_file, creature = unstable
-    cfg = config.build("paper", cfg_file, {"run": {"creature": str(creature), "workers": 1, "seed": 0},
+    cfg = config.build("paper-literal", cfg_file, {"run": {"creature": str(creature), "workers": 1, "seed": 0},
                                            "ga": {"population": 8}, "episode": {"steps": 40}})
     world = world_for(cfg)
     res = LocalEvaluator(world, cfg, 8).evaluate(make_optimizer(cfg, world).ask())
@@ -50,7 +50,7 @@ def test_diverging_individuals_get_minus_inf(unstable):
 def test_run_completes_and_counts_unstable(unstable, optimizer, tmp_path):
     cfg_file, creature = unstable
     out = tmp_path / "run"
-    args = [sys.executable, "-m", "animata", "evolve", "ground", "--config", str(cfg_file), "--creature",
+    args = [sys.executable, "-m", "animata", "evolve", "ground", "--preset", "paper-literal", "--config", str(cfg_file), "--creature",
             str(creature), "--population", "8", "--steps", "40", "--seed", "0", "--workers", "1",
             "--optimizer", optimizer, "--no-render", "--no-progress", "--out", str(out)]
     r = subprocess.run([*args, "--generations", "2"], capture_output=True, text=True, timeout=300)

@@ -21,6 +21,9 @@ def add_parser(sub) -> None:
     p.add_argument("--skip", type=float, default=1.0, metavar="S",
                    help="seconds of start-up left out of the gait metrics (default 1)")
     p.add_argument("--save", metavar="NPZ", help="also save the replayed trajectory")
+    p.add_argument("--sensitivity", action="store_true",
+                   help="are the eyes connected? light-bearing probes of the best genome and of random "
+                        "genomes, and the best genome at start bearings it never trained on (seeing vs blind)")
     p.add_argument("--json", action="store_true", help="print JSON")
     p.set_defaults(func=run)
 
@@ -121,6 +124,9 @@ def run(args) -> int:
     from animata.errors import UserError
     if args.steps is not None and args.steps < 10:
         raise UserError(f"--steps must be >= 10, got {args.steps}")
+    if args.sensitivity:
+        from animata.cli.sensitivity import run_sensitivity
+        return run_sensitivity(args)
     if args.all_patterns:
         from animata.replay import load_run
         from animata.world import scenario as scenario_mod

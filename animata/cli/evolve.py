@@ -10,7 +10,8 @@ from animata.errors import UserError
 def add_parser(sub) -> None:
     p = sub.add_parser("evolve", help="evolve a creature in a scenario and render the best")
     p.add_argument("scenario", help="scenario name (see 'animata scenarios') or a scenario .toml file")
-    p.add_argument("--preset", help="paper (Tables 4-5, the default) or quick (a few minutes)")
+    p.add_argument("--preset", help="paper (Tables 3-5, the default), quick (a few minutes), literal or paper-literal "
+                   "(the same budgets with the literal controller, docs/paper.md)")
     p.add_argument("--config", metavar="TOML", help="config file (sections as in a run's config.toml)")
     p.add_argument("--population", type=int)
     p.add_argument("--generations", type=int)

@@ -13,7 +13,9 @@ Motor synapses (section 3: "the GA optimizes synaptic weights of ANNs and CPGs")
 `motor=True` the genome ends with one weight w_i in [-1, 1] per DOF from CPG neuron i to its
 actuator, torque_i = gear_i * w_i * tanh((y_i - z_i) / scale). It lets evolution choose each
 joint's sign and strength, which the two fixed antagonist groups of the CPG cannot
-(docs/paper.md, "CPG output").
+(docs/paper.md, "CPG output"). With `phase=True` (config `cpg.phase_synapses`) there are two such
+synapses per DOF, c_i then s_i (all c, then all s), mixing the neuron's output with its quadrature
+so that each joint also gets its own phase (animata/control/cpg.py).
 """
 from __future__ import annotations
 
@@ -29,6 +31,7 @@ class Layout:
     hidden: int
     motor: bool = True
     posture: bool = False
+    phase: bool = False
 
     @property
     def n_inputs(self) -> int:
@@ -50,11 +53,18 @@ class Layout:
 
     @property
     def n_genes(self) -> int:
-        return self.n_ann_genes + (self.n_dof if self.motor else 0)
+        return self.n_ann_genes + self.n_motor_genes
+
+    @property
+    def n_motor_genes(self) -> int:
+        if self.phase:
+            return 2 * self.n_dof
+        return self.n_dof if self.motor else 0
 
     def motor_weights(self, genomes: np.ndarray) -> np.ndarray:
-        """(m, n_dof) CPG-to-actuator synapses (ones when motor synapses are off)."""
-        if not self.motor:
+        """(m, n_dof) CPG-to-actuator synapses (ones when motor synapses are off); (m, 2 n_dof) phase
+        synapses with `phase`."""
+        if not self.motor and not self.phase:
             return np.ones((len(genomes), self.n_dof))
         return genomes[:, self.n_ann_genes:]
 
@@ -75,6 +85,17 @@ class Layout:
             out.append(genomes[:, o:o + r * c].reshape(len(genomes), r, c))
             o += r * c
         return out
+
+    def constant_genome(self, outputs: np.ndarray, motor: np.ndarray, temperature: float) -> np.ndarray:
+        """A hand-set genome whose ANN ignores its inputs and emits `outputs` (n_outputs,) in (0, 1);
+        `motor` is the motor (or phase) synapses. For tests and hand-designed gaits."""
+        v = np.clip(np.asarray(outputs, dtype=np.float64), 1e-9, 1 - 1e-9)
+        genes = np.zeros(self.n_genes)
+        r, c = self.shapes[-1]
+        last = self.n_ann_genes - r * c
+        genes[last:self.n_ann_genes].reshape(r, c)[:, -1] = temperature * np.log(v / (1 - v))
+        genes[self.n_ann_genes:] = motor
+        return genes
 
     def output_neuron_slices(self) -> np.ndarray:
         """(n_outputs, 2) gene index ranges [start, stop) of each output neuron's incoming synapses."""

@@ -8,10 +8,21 @@ Matsuoka's condition 1 + T_r/T_a < k*a < 1 + b then holds with the printed T_r, 
 and b > k*a - 1: with k = 10 the network oscillates for b from about 10.7 upward (0.2-2 Hz),
 and b, the ANN's "frequency" output, sets the rate. The torque is tanh((y - z) / scale):
 y - z is exactly zero-mean over a period (T_a dz/dt = y - z), which gives torques of both signs.
+
+Phase synapses (cpg.phase_synapses, docs/paper.md "CPG phase synapses"): the ring locks its neurons
+into two antiphase groups, so on its own every joint swings at phase 0 or pi. But z is the low-pass
+of y with T_a dz/dt = y - z, so z's oscillating part lags y - z by exactly 90 deg at any frequency;
+z_i - z_{i+1} (its antiphase neighbour) removes the mean. With two evolved synapses per DOF the
+output mixes the two, u_i = (c_i (y_i - z_i) + s_i QUADRATURE_GAIN (z_i - z_{i+1})) / scale, so each
+joint gets its own phase and amplitude (neighbouring spine joints can hold a lag: a travelling wave).
 """
 from __future__ import annotations
 
 import numpy as np
+
+# std(y - z) / std(z_i - z_{i+1}) of the ring at b = 20 (1.1 Hz): 0.55 (0.27 at b = 12, 0.93 at
+# b = 40; measured in tests/test_cpg_phase.py), so the two mixed signals have similar amplitude.
+QUADRATURE_GAIN = 0.55
 
 
 def inhibitor_table(n: int, k: int) -> np.ndarray:
@@ -46,6 +57,7 @@ class CPG:
         self.h = dt / substeps
         self.substeps = substeps
         self.scale = output_scale
+        self.partner = (np.arange(n) + 1) % n  # the antiphase neighbour (ring distance 1)
         self.x = np.zeros((rows, n))
         self.z = np.zeros((rows, n))
 
@@ -69,11 +81,12 @@ class CPG:
         return np.maximum(self.x, 0.0)
 
     def step(self, g: np.ndarray, b: np.ndarray, rows: slice = slice(None),
-             offset: np.ndarray | None = None) -> np.ndarray:
+             offset: np.ndarray | None = None, mix: np.ndarray | None = None) -> np.ndarray:
         """Advance one control period with parameters g, b (rows, n); return the torque signal in (-1, 1).
 
         rows: the state rows to advance (a slice: the others are left as they are).
-        offset: optional posture offsets o (rows, n) added inside the tanh (cpg.posture)."""
+        offset: optional posture offsets o (rows, n) added inside the tanh (cpg.posture).
+        mix: optional phase synapses (rows, 2 n): c then s of each DOF (cpg.phase_synapses)."""
         x, z, h = self.x[rows], self.z[rows], self.h
         for _ in range(self.substeps):
             y = np.maximum(x, 0.0)
@@ -82,5 +95,9 @@ class CPG:
             dz = (y - z) / self.ta  # eq. (7)
             x += h * dx
             z += h * dz
-        u = (np.maximum(x, 0.0) - z) / self.scale
+        u = np.maximum(x, 0.0) - z
+        if mix is not None:
+            n = u.shape[1]
+            u = mix[:, :n] * u + mix[:, n:] * (QUADRATURE_GAIN * (z - z[:, self.partner]))
+        u = u / self.scale
         return np.tanh(u if offset is None else u + offset)

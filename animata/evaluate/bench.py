@@ -170,11 +170,14 @@ def _naive_episode(task) -> tuple[float, float]:
                if water is not None else np.zeros_like(s_l))
         angle, omega = d.qpos[w.dof_qpos[0]], d.qvel[w.dof_qvel[0]]
         cos_a, om = sensors.joint_inputs(angle, omega, cfg.sensors.omega_max)
+        if cfg.ann.inputs == "centred":  # inputs relative to the upright rest pose
+            s_i, cos_a = s_i - 1.0, cos_a - 1.0
         v = np.concatenate([np.stack([cfg.ann.light_gain * s_l, s_i, s_p], axis=-1).ravel(), cos_a, om])
         for W in weights:  # eq. (4)-(5), one neuron layer at a time
             v = ann.sigmoid(W[:, :-1] @ v + W[:, -1], cfg.ann.temperature)
         g, b, o = lay.cpg_parameters(v[None], c)
-        torque = cpg.step(g, b, offset=o)[0] * motor
+        torque = (cpg.step(g, b, offset=o, mix=motor[None])[0] if lay.phase
+                  else cpg.step(g, b, offset=o)[0] * motor)
         d.ctrl[act] = torque
         if water is not None:
             d.xfrc_applied[:] = water.forces(d.geom_xpos[None], d.geom_xmat[None], d.xpos[None],

@@ -80,7 +80,8 @@ def limit_blas_threads(n: int = 1) -> bool:
 
 
 def layout_for(world: World, cfg: Config) -> Layout:
-    return Layout(world.n_sensors, world.n_dof, cfg.ann.hidden, cfg.cpg.motor_synapses, cfg.cpg.posture > 0)
+    return Layout(world.n_sensors, world.n_dof, cfg.ann.hidden, cfg.cpg.motor_synapses, cfg.cpg.posture > 0,
+                  cfg.cpg.phase_synapses)
 
 
 @dataclass
@@ -129,6 +130,9 @@ class Simulator:
         self._other_roots = np.array([[world.root_body[j] for j in range(n) if j != k] for k in range(n)],
                                      dtype=np.int64).reshape(n, max(n - 1, 0))
         self.input_gain = np.array([cfg.ann.light_gain, 1.0, 1.0])  # per reading: S_L, S_I, S_P
+        # ann.inputs = centred: each input minus its upright-rest value (S_I = 1, cos(theta_A) = 1)
+        self.centred = cfg.ann.inputs == "centred"
+        self.input_rest = np.array([0.0, 1.0, 0.0])
         c = cfg.cpg
         self.cpg = CPG(self.rows, world.n_dof, c.a, c.tr, c.ta, c.inhibitors, world.dt, c.dt_substeps,
                        c.output_scale)
@@ -185,10 +189,16 @@ class Simulator:
         omega = self.qvel[p.sims][:, w.dof_qvel].reshape(rows, -1)
         cos_a, om = sensors.joint_inputs(angle, omega, self.cfg.sensors.omega_max)
         sensed = reading * self.input_gain  # S_L x ann.light_gain (x 1.0 is exact: the paper's inputs)
+        if self.centred:
+            sensed = sensed - self.input_rest
+            cos_a = cos_a - 1.0
         inputs = np.concatenate([sensed.reshape(rows, -1), cos_a, om], axis=1)
         out = ann.forward(weights, inputs, self.cfg.ann.temperature)
+        self.last_outputs = out
         g, b, o = self.layout.cpg_parameters(out, c)
         motor = self.motor[p.rows] if motor is None else motor
+        if self.layout.phase:
+            return self.cpg.step(g, b, p.rows, o, mix=motor), angle
         return self.cpg.step(g, b, p.rows, o) * motor, angle
 
     # -- an episode ---------------------------------------------------------------------------

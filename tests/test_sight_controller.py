@@ -1,0 +1,131 @@
+"""The steering controller (the default; docs/paper.md, "Sight steers"): phase synapses give each
+joint its own phase, posture offsets let the ANN hold a bend, centred inputs let the light through.
+Measured on the real simulation: the network still oscillates from Table 3's values, a hand-set
+left/right bend turns the body on the ground and in water, a hand-set phase coupling makes a
+head-to-tail wave, and random genomes see the light at least 10x more than the literal controller's."""
+import math
+
+import numpy as np
+import pytest
+
+from animata import config
+from animata.analysis.gait import analyze_trajectory, wrap, yaw_of_quat
+from animata.analysis.sensitivity import probe, simulate
+from animata.config import CPGSection
+from animata.control.cpg import CPG
+from animata.evaluate.episode import layout_for
+from animata.replay import simulate_genome
+from animata.run import world_for
+
+C = CPGSection()
+DT = 1 / 60
+
+
+def cfg_for(scenario: str, preset: str = "quick"):
+    return config.build(preset, overrides={"run": {"scenario": scenario}})
+
+
+def mixed_output(c: float, s: float, seconds: float = 30.0, b: float = 20.0) -> np.ndarray:
+    """Torque signal of neuron 0 of the Table 3 ring with phase synapses (c, s) on every DOF."""
+    n = 36
+    cpg = CPG(1, n, C.a, C.tr, C.ta, C.inhibitors, DT, C.dt_substeps, C.output_scale)
+    cpg.reset(np.where(np.arange(n) % 2 == 0, 0.1, 0.0)[None])
+    G, B = np.full((1, n), 1.0), np.full((1, n), b)
+    mix = np.concatenate([np.full((1, n), c), np.full((1, n), s)], axis=1)
+    return np.array([cpg.step(G, B, mix=mix)[0, 0] for _ in range(int(seconds / DT))])
+
+
+def phase_at_peak(x: np.ndarray) -> tuple[float, float]:
+    """(frequency Hz, phase rad) of the strongest Fourier component."""
+    X = np.fft.rfft(x - x.mean())
+    k = int(np.argmax(np.abs(X[1:]))) + 1
+    return k / (len(x) * DT), float(np.angle(X[k]))
+
+
+@pytest.mark.parametrize("lag_deg", [45.0, 90.0, 150.0])
+def test_phase_synapses_oscillate_from_table3_and_set_each_joints_phase(lag_deg):
+    late = slice(-1200, None)  # the last 20 s
+    ref = mixed_output(1.0, 0.0)[late]
+    phi = math.radians(lag_deg)
+    lagged = mixed_output(math.cos(phi), math.sin(phi))[late]
+    f_ref, p_ref = phase_at_peak(ref)
+    f_lag, p_lag = phase_at_peak(lagged)
+    assert 0.3 < f_ref < 3.0, f"the ring must oscillate (period {1 / f_ref:.2f} s)"
+    assert f_lag == pytest.approx(f_ref), "mixing changes the phase, not the rhythm"
+    assert np.ptp(lagged) > 0.5 and abs(lagged.mean()) < 0.15, "a full swing around zero"
+    measured = math.degrees(wrap(p_ref - p_lag))  # positive: the mixed joint swings later
+    assert measured == pytest.approx(lag_deg, abs=12.0), f"asked a lag of {lag_deg} deg, measured {measured:.1f}"
+
+
+def handset(cfg, world, bend: float, waves: float = 0.0, walk: bool = False, g: float = 0.9,
+            b: float = 0.5) -> np.ndarray:
+    """A genome that ignores its sensors. Every spine yaw joint holds the bend `bend` (a posture
+    offset) and, unless `walk`, swings with a lag growing `waves` cycles from head to tail. With
+    `walk` the spine is still and the legs trot instead: diagonal pairs in phase, each leg's lift
+    (x hinge) a quarter cycle ahead of its swing (z hinge), the right legs mirrored."""
+    lay = layout_for(world, cfg)
+    n = world.n_dof
+    joint = {j: i for i, j in enumerate(world.creature.dof_joints)}
+    spine = [joint[f"spine{k}_z"] for k in range(1, 9)]
+    out = np.full(lay.n_outputs, 0.5)
+    out[:n], out[n:2 * n] = g, b
+    out[2 * n + np.array(spine)] = 0.5 + 0.5 * bend / cfg.cpg.posture
+    c, s = np.zeros(n), np.zeros(n)
+
+    def swing(i: int, lag: float) -> None:
+        sign = -1.0 if i % 2 else 1.0  # the ring's odd neurons swing in antiphase to the even ones
+        c[i], s[i] = sign * np.cos(lag), sign * np.sin(lag)
+    if walk:
+        for leg, lag in (("shoulder_l", 0.0), ("hip_r", 0.0), ("shoulder_r", np.pi), ("hip_l", np.pi)):
+            mirror = 0.0 if leg.endswith("_l") else np.pi
+            swing(joint[leg + "_z"], lag + mirror)
+            swing(joint[leg + "_x"], lag + np.pi / 2 + mirror)
+    else:
+        for k, i in enumerate(spine):
+            swing(i, 2 * np.pi * waves * k / len(spine))
+    return lay.constant_genome(out, np.concatenate([c, s]), cfg.ann.temperature)
+
+
+@pytest.mark.parametrize("scenario, bend, steps", [("ground", 0.15, 600), ("water", 0.5, 300)])
+def test_a_handset_left_right_asymmetry_turns_the_body(scenario, bend, steps):
+    cfg = cfg_for(scenario)
+    world = world_for(cfg)
+    walk = scenario == "ground"
+    genomes = np.array([handset(cfg, world, x, 0.5, walk=walk) for x in (-bend, 0.0, bend)])
+    r = simulate(world, cfg, genomes, [0.0], steps, blind=False)
+    root = r["root"][0, :, 0]  # (bend, T, 7)
+    assert not r["unstable"].any()
+    yaw = np.unwrap(yaw_of_quat(root[..., 3:7]), axis=-1)
+    last = int(round(1 / r["dt"]))
+    rate = np.degrees(yaw[:, -last:].mean(axis=1) - yaw[:, 0]) / (steps * r["dt"])  # deg/s
+    forward = root[1, -1, 0] - root[1, 0, 0]
+    assert forward > 0.2, f"the unbent creature moves forward ({forward:.2f} m)"
+    # a negative offset on the spine's yaw hinges bends the body to the left: it turns left (+yaw)
+    assert rate[0] > rate[1] + 10.0 and rate[2] < rate[1] - 10.0, f"yaw rates {rate.round(1)} deg/s"
+    assert rate[0] > 10.0 and rate[2] < -10.0
+
+
+def test_a_handset_phase_coupling_makes_a_head_to_tail_wave_that_swims():
+    cfg = cfg_for("water")
+    world = world_for(cfg)
+    traj, res = simulate_genome(world, cfg, handset(cfg, world, 0.0, 0.75), 2, 600)
+    c = analyze_trajectory(traj, world.model)["creatures"][0]
+    w = c["body_wave"]
+    assert w["wave"] == "travelling head-to-tail"
+    assert 0.5 <= w["waves_per_body_length"] <= 1.5, w["waves_per_body_length"]
+    assert c["toward_bl"] > 0.3, "the head-to-tail wave pushes the creature forward (toward light C)"
+    still = simulate_genome(world, cfg, handset(cfg, world, 0.0, 0.0), 2, 600)[0]
+    assert analyze_trajectory(still, world.model)["creatures"][0]["body_wave"]["wave"] == "standing"
+
+
+def test_random_genomes_see_the_light_ten_times_more_than_the_literal_controller():
+    new, old = cfg_for("ground"), cfg_for("ground", "literal")
+    out = {}
+    for name, cfg in (("new", new), ("literal", old)):
+        world = world_for(cfg)
+        genomes = np.random.default_rng(0).uniform(-1, 1, (8, layout_for(world, cfg).n_genes))
+        out[name] = probe(world, cfg, genomes, 300)
+    ratio = out["new"]["ann_output_change_median"] / out["literal"]["ann_output_change_median"]
+    assert ratio >= 10.0, f"ANN output change between bearings only {ratio:.1f}x the literal controller's"
+    assert out["new"]["seeing_minus_blind_heading_deg_median"] >= 5.0
+    assert out["literal"]["seeing_minus_blind_heading_deg_median"] < 5.0

@@ -83,6 +83,14 @@ class Recorder:
             creature_contacts=np.array(f["creature"]))
 
 
+def _creature_name(info) -> str:
+    """What the products call the creature: its file name, or the built-in salamander's name."""
+    import os
+
+    from animata.creature.loader import BUILTIN_NAME
+    return os.path.basename(info.path) if info.path else BUILTIN_NAME
+
+
 def simulate_genome(world: World, cfg, genome: np.ndarray, pattern: int, steps: int | None = None,
                     meta: dict | None = None, simulator=Simulator) -> tuple[Trajectory, EpisodeResult]:
     """One genome in one pattern, recorded frame by frame; `simulator` may be a Simulator subclass
@@ -99,7 +107,8 @@ def simulate_genome(world: World, cfg, genome: np.ndarray, pattern: int, steps: 
     info = dict(meta or {})
     info.update({"pattern": pattern, "pattern_name": world.scenario.patterns[pattern].name,
                  "scenario": world.scenario.name, "fps": 1.0 / world.dt, "body_names": body_names,
-                 "n_creatures": world.n_creatures, "creature_length_m": world.creature.length_m,
+                 "n_creatures": world.n_creatures, "creature": _creature_name(world.creature),
+                 "creature_length_m": world.creature.length_m,
                  "creature_mass_kg": world.creature.mass_kg, "dof_joints": world.creature.dof_joints,
                  "feet": world.creature.feet, "water_surface_z": world.scenario.water_surface,
                  "pattern_fitness": float((res.V * res.L).sum()), "V": float(res.V.sum()),

@@ -23,6 +23,8 @@ import math
 
 import numpy as np
 
+from animata.analysis import metrics
+
 STANDING_COLLINEARITY = 0.8  # c at or above which a body wave is called standing
 
 
@@ -147,9 +149,9 @@ def body_wave(signals: np.ndarray, fps: float, positions_bl: np.ndarray, fmin: f
 
 # -- limbs -----------------------------------------------------------------------------------
 def duty_factors(contacts: np.ndarray) -> np.ndarray:
-    """Fraction of frames each foot is on the ground. contacts (T, n_feet) of 0/1."""
-    c = np.asarray(contacts, dtype=float) > 0.5
-    return c.mean(axis=0) if len(c) else np.zeros(c.shape[1:])
+    """Fraction of frames each foot is on the ground. contacts (T, n_feet) of 0/1
+    (:func:`animata.analysis.metrics.duty_factors`, the one definition)."""
+    return metrics.duty_factors(contacts)
 
 
 def touchdowns(contacts: np.ndarray, min_gap: int = 3) -> np.ndarray:
@@ -195,13 +197,13 @@ def path_metrics(com: np.ndarray, fps: float, length_m: float, target: np.ndarra
                  flee: bool = False) -> dict:
     """Speed, displacement toward the target, path length and straightness of a (T, 3) path."""
     xy = np.asarray(com)[:, :2]
-    dur = (len(xy) - 1) / fps
+    dur = metrics.duration_s(len(xy), fps)
     steps = np.linalg.norm(np.diff(xy, axis=0), axis=1)
     path = float(steps.sum())
-    net = float(np.linalg.norm(xy[-1] - xy[0]))
+    net = metrics.net_displacement_m(xy)
     out = {"duration_s": dur, "path_length_m": path, "net_displacement_m": net,
            "speed_m_s": net / dur if dur > 0 else math.nan,
-           "speed_bl_s": net / dur / length_m if dur > 0 else math.nan,
+           "speed_bl_s": metrics.speed_bl_s(xy, fps, length_m),
            "straightness": net / path if path > 0 else math.nan}
     if target is not None:
         t = np.asarray(target)[:2]
@@ -245,6 +247,8 @@ def classify_gait(speed_bl_s: float, submerged_fraction: float, mean_duty: float
 
 # -- a whole trajectory ---------------------------------------------------------------------------
 def _spine_lateral(dof_joints: list[str]) -> list[int]:
+    """Indices of the salamander's lateral spine hinges spine<i>_z (docs/results figures only;
+    the analysis finds any creature's spine with :mod:`animata.analysis.anatomy`)."""
     import re
     found = []
     for i, n in enumerate(dof_joints):
@@ -256,17 +260,22 @@ def _spine_lateral(dof_joints: list[str]) -> list[int]:
 
 class CreatureModel:
     """What the analysis needs from the MuJoCo model, per creature: body ids, masses, gears,
-    the spine joints' positions along the body."""
+    the lateral spine hinges (indices into ``dof_joints``) and their positions along the body,
+    found from the creature convention (:mod:`animata.analysis.anatomy`)."""
 
     def __init__(self, model, meta: dict):
         import mujoco
+
+        from animata.analysis.anatomy import find_anatomy
         self.model = model
         n = int(meta.get("n_creatures", 1))
         dofs = list(meta["dof_joints"])
         self.dof_joints = dofs
-        self.spine = _spine_lateral(dofs)
         d = mujoco.MjData(model)
         mujoco.mj_forward(model, d)
+        self.anatomy = find_anatomy(model, "c0/", d)
+        self.wave_reason = self.anatomy.wave_reason
+        self.spine = [dofs.index(nm) for nm in self.anatomy.lateral_names if nm in dofs] if not self.wave_reason else []
         J, B = mujoco.mjtObj.mjOBJ_JOINT, mujoco.mjtObj.mjOBJ_BODY
         self.bodies, self.root, self.gear, self.body_mass = [], [], [], []
         names = [mujoco.mj_id2name(model, B, i) or "" for i in range(model.nbody)]
@@ -322,12 +331,17 @@ def gait_window(traj, cm: CreatureModel, k: int, sl: slice, target, flee: bool) 
         out["heading_error_mean_deg"] = float(np.degrees(he.mean()))
         out["heading_error_final_deg"] = float(np.degrees(he[-last:].mean()))
     ang = traj.joint_angle[sl][:, k]
-    wave = body_wave(ang[:, cm.spine], fps, cm.spine_pos_m / L) if cm.spine else {}
+    if cm.spine:
+        wave = body_wave(ang[:, cm.spine], fps, cm.spine_pos_m / L)
+    else:
+        wave = {"frequency_hz": math.nan, "phase_lag_deg": [], "mean_phase_lag_deg": math.nan,
+                "waves_per_body_length": math.nan, "collinearity": math.nan, "wave": "none",
+                "reason": cm.wave_reason or "no lateral spine hinges"}
     out["body_wave"] = wave
     f = wave.get("frequency_hz", math.nan)
     out["stride_bl_per_cycle"] = out["speed_bl_s"] / f if f and math.isfinite(f) else math.nan
     con = traj.contacts[sl][:, k]
-    duty = duty_factors(con)
+    duty = metrics.duty_factors(con)
     td = touchdowns(con)
     dur = max(out["duration_s"], 1e-9)
     out["duty_factor"] = {n: float(v) for n, v in zip(traj.meta.get("feet", range(len(duty))), duty)}
@@ -346,7 +360,7 @@ def gait_window(traj, cm: CreatureModel, k: int, sl: slice, target, flee: bool) 
     return out
 
 
-def analyze_trajectory(traj, model, skip_s: float = 1.0, min_medium_s: float = 2.0) -> dict:
+def analyze_trajectory(traj, model, skip_s: float = metrics.GAIT_SKIP_S, min_medium_s: float = 2.0) -> dict:
     """Every metric of design.md section 4 for each creature of a replayed episode.
 
     skip_s: seconds of start-up transient left out of the gait metrics (the path metrics use the
@@ -358,7 +372,7 @@ def analyze_trajectory(traj, model, skip_s: float = 1.0, min_medium_s: float = 2
     target, flee = _target(traj.lights)
     fps = traj.fps
     T = len(traj.time)
-    skip = min(int(round(skip_s * fps)), T // 4)
+    skip = metrics.gait_start(T, fps, skip_s)
     L = float(meta["creature_length_m"])
     creatures = []
     for k in range(int(meta.get("n_creatures", 1))):

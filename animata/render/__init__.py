@@ -133,18 +133,25 @@ def _geom_halfsize(model, g: int) -> float:
 
 
 def facts(model, traj) -> dict:
-    """The few numbers every product shows: scenario, generation, fitness, duration, speed."""
+    """The few numbers every product shows: scenario, creature, generation, fitness, duration,
+    speed and duty factors of creature 0. Speed and duty factors come from
+    :func:`animata.analysis.metrics.headline`, the definitions ``animata analyze`` uses too."""
+    from animata.analysis import metrics
+
     m = traj.meta
     out = {k: m[k] for k in ("scenario", "pattern", "generation", "fitness", "creature") if k in m}
     duration = float(traj.time[-1] - traj.time[0]) if len(traj.time) > 1 else 0.0
     out["duration_s"] = round(duration, 3)
     out["fps"] = traj.fps
     if creature_ids(model):
-        root = root_body(model, 0)
-        L = body_length(model, traj, 0)
-        dist = float(np.linalg.norm(traj.xpos[-1, root, :2] - traj.xpos[0, root, :2]))
+        L = float(m["creature_length_m"]) if m.get("creature_length_m") else body_length(model, traj, 0)
+        h = metrics.headline(model, traj, 0, length_m=L)
         out["body_length_m"] = round(L, 4)
-        out["distance_m"] = round(dist, 4)
-        if duration > 0:
-            out["speed_bl_s"] = round(float(m.get("speed_bl_s", dist / duration / L)), 4)
+        out["distance_m"] = round(h["net_displacement_m"], 4)
+        if duration > 0 and np.isfinite(h["speed_bl_s"]):
+            out["speed_bl_s"] = round(h["speed_bl_s"], 4)
+        if h["duty_factor"]:
+            out["duty_factor"] = {k: round(v, 3) for k, v in h["duty_factor"].items()}
+            out["duty_from_s"] = round(h["gait_from_s"], 3)
+        out["definitions"] = dict(metrics.DEFINITIONS)
     return out

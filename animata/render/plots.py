@@ -19,9 +19,10 @@ from pathlib import Path
 import numpy as np
 from matplotlib.figure import Figure
 from matplotlib.patches import Circle, Polygon
+from matplotlib.ticker import MaxNLocator
 
-from animata.render import (creature_bodies, creature_ids, light_list, obstacle_bodies, quat_mul, quat_rotate,
-                            root_body)
+from animata.render import (creature_bodies, creature_ids, facts, light_list, obstacle_bodies, quat_mul,
+                            quat_rotate, root_body)
 
 SIZE_PX = (800, 500)
 DPI = 100
@@ -33,10 +34,22 @@ def _figure(nrows: int = 1, **kw):
     return fig, fig.subplots(nrows, 1, squeeze=False, **kw)[:, 0]
 
 
-def _save(fig, path: Path) -> Path:
+def _save(fig, path: Path, numbers: dict | None = None) -> Path:
+    """Write the PNG; ``numbers`` (the figure's metrics) go into its text chunk "animata" as JSON."""
+    import json
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=DPI)
+    meta = {"animata": json.dumps(numbers, default=float)} if numbers else None
+    fig.savefig(path, dpi=DPI, metadata=meta)
     return path
+
+
+def read_numbers(path: str | Path) -> dict:
+    """The metrics a figure stored in its PNG text chunk "animata" (see ``_save``)."""
+    import json
+
+    from PIL import Image
+    with Image.open(path) as im:
+        return json.loads(im.text["animata"])
 
 
 def read_history(path: str | Path) -> dict[str, np.ndarray]:
@@ -60,7 +73,8 @@ def plot_fitness(history_csv: str | Path, path: Path) -> Path:
     ax.plot(g, h["mean"], color="tab:blue", lw=1.5, label="mean")
     ax.plot(g, h["best"], color="tab:orange", lw=2, label="best")
     ax.set_xlabel("generation")
-    ax.set_ylabel("fitness")
+    ax.xaxis.set_major_locator(MaxNLocator(integer=True))
+    ax.set_ylabel("fitness f = Σ_p V_p L_p (m/s, eq. 13)")
     ax.set_title("Fitness per generation")
     ax.grid(alpha=0.3)
     ax.legend(loc="lower right")
@@ -68,19 +82,23 @@ def plot_fitness(history_csv: str | Path, path: Path) -> Path:
 
 
 def spine_joints(model, k: int = 0) -> list[int]:
-    """Hinge joints of creature k's non-limb bodies, head to tail (tree order)."""
-    bodies = set(creature_bodies(model, k))
-    out = [j for j in range(model.njnt) if model.jnt_bodyid[j] in bodies and int(model.jnt_type[j]) == 3
-           and not LIMB.search(model.body(int(model.jnt_bodyid[j])).name + " " + model.joint(j).name)]
+    """Hinge joints of creature k's spine bodies after the root, head to tail (tree order); the
+    spine is found from the creature convention (:mod:`animata.analysis.anatomy`)."""
+    from animata.analysis.anatomy import find_anatomy
+    spine = find_anatomy(model, f"c{k}/").spine[1:]
+    out = [j for b in spine for j in range(model.body_jntadr[b], model.body_jntadr[b] + model.body_jntnum[b])
+           if int(model.jnt_type[j]) == 3]
     return sorted(out, key=lambda j: (int(model.jnt_bodyid[j]), j))
 
 
 def plot_joint_heatmap(model, traj, path: Path) -> Path:
     fig, (ax,) = _figure()
     joints = spine_joints(model, 0)
+    title, ylabel = "Spine joint angles along the body (creature 0)", "head → tail"
     if not joints:  # no spine: show every hinge joint of creature 0
         bodies = set(creature_bodies(model, 0))
         joints = [j for j in range(model.njnt) if model.jnt_bodyid[j] in bodies and int(model.jnt_type[j]) == 3]
+        title, ylabel = "Joint angles (creature 0 has no spine: every hinge, in model order)", "joint"
     if joints:
         ang = np.degrees(traj.qpos[:, model.jnt_qposadr[joints]]).T
         lim = max(1e-6, float(np.abs(ang).max()))
@@ -91,8 +109,8 @@ def plot_joint_heatmap(model, traj, path: Path) -> Path:
     else:
         ax.text(0.5, 0.5, "no hinge joints in creature 0", ha="center", transform=ax.transAxes)
     ax.set_xlabel("time (s)")
-    ax.set_ylabel("head → tail")
-    ax.set_title("Spine joint angles along the body")
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
     return _save(fig, path)
 
 
@@ -173,18 +191,24 @@ def plot_trajectory(model, traj, path: Path) -> Path:
             ax.annotate("", tip, tail, arrowprops={"arrowstyle": "-|>", "color": L["rgb"], "lw": 2.5,
                                                    "mutation_scale": 18}, zorder=5)
             dist = float(np.linalg.norm(xy - start))
-            ax.annotate(f"{L['name']} ({L['brightness']:+.2f}) {dist:.0f} m →", tail, fontsize=8,
-                        textcoords="offset points", xytext=(0, -12),
-                        ha="right" if d[0] > 0.3 * abs(d[1]) else "left" if d[0] < -0.3 * abs(d[1]) else "center")
+            # the label sits on the far side of the arrow from the path (above it when the arrow points
+            # sideways), so it never hides under the path's end marker
+            up = d[1] < 0 if abs(d[0]) > 0.3 * abs(d[1]) else None
+            ax.annotate(f"{L['name']} ({L['brightness']:+.2f}) {dist:.0f} m →", tip, fontsize=8,
+                        textcoords="offset points", xytext=(0, 10 if up in (True, None) else -14),
+                        ha="right" if d[0] > 0.3 * abs(d[1]) else "left" if d[0] < -0.3 * abs(d[1]) else "center",
+                        bbox={"boxstyle": "round,pad=0.2", "fc": "white", "ec": "none", "alpha": 0.8}, zorder=6)
     ax.set_xlim(lo[0], hi[0])
     ax.set_ylim(lo[1], hi[1])
     ax.set_aspect("equal", adjustable="box")
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
-    ax.set_title("Top view: path (o start, > end), lights, obstacles")
+    info = facts(model, traj)
+    speed = f", creature 0 at {info['speed_bl_s']:.3f} BL/s" if "speed_bl_s" in info else ""
+    ax.set_title(f"Top view: path (o start, > end), lights, obstacles{speed}")
     ax.grid(alpha=0.3)
     ax.legend(loc="best", fontsize=8)
-    return _save(fig, path)
+    return _save(fig, path, {k: info[k] for k in ("speed_bl_s", "distance_m", "body_length_m") if k in info})
 
 
 def foot_names(model, k: int = 0) -> list[str]:
@@ -192,29 +216,39 @@ def foot_names(model, k: int = 0) -> list[str]:
 
 
 def plot_footfall(model, traj, path: Path) -> Path:
+    """Stance bars of creature 0's feet over the whole episode; the duty factor beside each foot is
+    :mod:`animata.analysis.metrics`' (the frames from ``gait_from_s`` on; the part before is shaded)."""
     fig, (ax,) = _figure()
     c = np.asarray(traj.contacts)
     c = c[:, 0, :] if c.ndim == 3 and c.shape[1] else np.zeros((len(traj.time), 0))
-    names = foot_names(model, 0)
+    info = facts(model, traj)
+    duty = info.get("duty_factor", {})
+    names = list(duty) or [n.split("/", 1)[-1] for n in foot_names(model, 0)]
     n = c.shape[1]
-    labels = [names[i].split("/", 1)[-1] if i < len(names) else f"foot {i}" for i in range(n)]
+    labels = [names[i] if i < len(names) else f"foot {i}" for i in range(n)]
     dt = 1.0 / traj.fps
     for i in range(n):
         on = c[:, i] > 0.5
         edges = np.flatnonzero(np.diff(np.concatenate([[0], on.astype(int), [0]])))
         bars = [(traj.time[a], (b - a) * dt) for a, b in zip(edges[::2], edges[1::2])]
         ax.broken_barh(bars, (i - 0.4, 0.8), color="tab:green")
-        labels[i] += f"  ({100 * on.mean():.0f}%)"
+        if labels[i] in duty:
+            labels[i] += f"  ({100 * duty[labels[i]]:.0f}%)"
+    skip = float(info.get("duty_from_s", 0.0))
     if n:
         ax.set_yticks(range(n), labels)
         ax.set_ylim(n - 0.5, -0.5)
+        if skip > 0:
+            ax.axvspan(traj.time[0], traj.time[0] + skip, color="0.85", zorder=0)
+            ax.text(traj.time[0] + skip / 2, -0.45, "start-up,\nnot counted", ha="center", va="top", fontsize=7,
+                    color="0.35")
     else:
         ax.text(0.5, 0.5, "no foot contacts recorded", ha="center", transform=ax.transAxes)
     ax.set_xlim(traj.time[0], traj.time[-1] + dt)
     ax.set_xlabel("time (s)")
-    ax.set_title("Footfall: stance phases (duty factor)")
+    ax.set_title(f"Footfall: stance phases (duty factor from t = {skip:g} s)" if n else "Footfall")
     ax.grid(axis="x", alpha=0.3)
-    return _save(fig, path)
+    return _save(fig, path, {"duty_factor": duty, "duty_from_s": skip} if duty else None)
 
 
 def write_plots(model, traj, out_dir: str | Path, history_csv: str | Path | None = None) -> dict[str, str]:

@@ -29,7 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
-from animata.render import FAR_LIGHT_M, creature_ids, facts, light_list, root_body
+from animata.render import FAR_LIGHT_M, creature_bodies, creature_ids, facts, light_list, root_body
 from animata.render import gl
 
 
@@ -121,7 +121,11 @@ def _decorate(sc, mujoco, here, lights, L, water_z, far) -> None:
         flat = direction.copy()
         flat[2] = 0.0
         flat /= max(np.linalg.norm(flat), 1e-9)
-        _add_arrow(sc, mujoco, base, base + flat * max(0.4, 1.2 * L), 0.01 + 0.015 * L, rgba)
+        length = max(0.3, 0.6 * L)  # short enough to stay between the creature and the camera
+        # a glowing ball of the light's colour above the creature (always in view), and from it the arrow
+        r = 0.03 + 0.03 * L
+        _add_geom(sc, mujoco, mujoco.mjtGeom.mjGEOM_SPHERE, [r] * 3, base, rgba, 1.0)
+        _add_arrow(sc, mujoco, base + flat * r, base + flat * (r + length), 0.01 + 0.015 * L, rgba)
     if water_z is not None:
         _add_geom(sc, mujoco, mujoco.mjtGeom.mjGEOM_BOX, [far * 1.2, far * 1.2, 0.002],
                   [here[0], here[1], float(water_z)], (0.2, 0.45, 0.85, 0.35))
@@ -170,6 +174,27 @@ def _add_grid(sc, mujoco, here, z, rgba, L) -> None:
             _add_geom(sc, mujoco, mujoco.mjtGeom.mjGEOM_BOX, size, pos, rgba)
 
 
+def follow_camera(m, traj, L: float) -> tuple[np.ndarray, float, float, float]:
+    """(lookat (T, 3), distance, azimuth deg, elevation deg) of the video's follow camera.
+
+    It looks at the middle of creature 0 (its bodies' bounding box, smoothed), not at its root:
+    the salamander's root is its head, and centred on it the tail left the frame. The distance
+    keeps the creature's farthest body origin plus 0.15 L within 80 % of the vertical half field
+    of view (the creature fills about half the frame); the azimuth is fixed at 120 deg from
+    the run's overall heading, the elevation -28 deg.
+    """
+    ks = creature_ids(m)
+    root = root_body(m, ks[0]) if ks else 0
+    xb = traj.xpos[:, creature_bodies(m, ks[0]) if ks else [root]]
+    centre = (xb.min(axis=1) + xb.max(axis=1)) / 2
+    reach = float(np.linalg.norm(xb - centre[:, None], axis=-1).max())
+    half_fov = math.radians(float(m.vis.global_.fovy)) / 2
+    distance = max(0.8, 1.7 * L, (reach + 0.15 * L) / math.tan(0.8 * half_fov))
+    heading = traj.xpos[-1, root, :2] - traj.xpos[0, root, :2]
+    azimuth = (math.degrees(math.atan2(heading[1], heading[0])) + 120.0) if np.linalg.norm(heading) > 1e-3 else 135.0
+    return _smooth(centre, traj.fps), float(distance), float(azimuth), -28.0
+
+
 def _render_in_process(model, traj, path: Path, width: int, height: int, max_fps: float, progress: bool) -> dict:
     import imageio_ffmpeg
     import mujoco
@@ -198,13 +223,10 @@ def _render_in_process(model, traj, path: Path, width: int, height: int, max_fps
     d = mujoco.MjData(m)
     stride = output_stride(traj.fps, max_fps)
     idx = np.arange(0, len(traj.time), stride)
-    look = _smooth(traj.xpos[:, root], traj.fps)
+    look, cam_dist, cam_az, cam_el = follow_camera(m, traj, L)
     cam = mujoco.MjvCamera()
     cam.type = mujoco.mjtCamera.mjCAMERA_FREE
-    cam.distance = max(0.8, 1.7 * L)  # the creature fills about half the frame
-    cam.elevation = -28.0
-    heading = traj.xpos[-1, root, :2] - traj.xpos[0, root, :2]
-    cam.azimuth = (math.degrees(math.atan2(heading[1], heading[0])) + 120.0) if np.linalg.norm(heading) > 1e-3 else 135.0
+    cam.distance, cam.azimuth, cam.elevation = cam_dist, cam_az, cam_el
     opt = mujoco.MjvOption()
     for site in (L_["site"] for L_ in lights if L_["site"] >= 0):
         m.site_rgba[site, 3] = 0.0  # the markers below replace the plain site spheres
@@ -212,7 +234,9 @@ def _render_in_process(model, traj, path: Path, width: int, height: int, max_fps
     font = _font(max(11, height // 36))
     head = " | ".join(f"{k} {info[k]}" for k in ("scenario", "pattern", "generation") if k in info)
     fit = f"fitness {info['fitness']:.4g}" if isinstance(info.get("fitness"), (int, float)) else ""
-    spd = f"speed {info['speed_bl_s']:.3g} BL/s" if "speed_bl_s" in info else ""
+    spd = f"speed {info['speed_bl_s']:.3f} BL/s" if "speed_bl_s" in info else ""
+    duty = ("duty factor " + " ".join(f"{k.removeprefix('foot_')} {v:.2f}" for k, v in info["duty_factor"].items())
+            if info.get("duty_factor") else "")
     fps_out = traj.fps / stride
     t0 = time.perf_counter()
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -220,7 +244,8 @@ def _render_in_process(model, traj, path: Path, width: int, height: int, max_fps
     # even, so macro_block_size=2 never rescales.
     writer = imageio_ffmpeg.write_frames(str(path), (width, height), fps=fps_out, codec="libx264", quality=6,
                                          pix_fmt_out="yuv420p", macro_block_size=2, ffmpeg_log_level="error",
-                                         output_params=["-movflags", "+faststart"])
+                                         output_params=["-movflags", "+faststart", "-metadata",
+                                                        f"comment={caption_metadata(info)}"])
     writer.send(None)
     renderer = mujoco.Renderer(m, height, width, max_geom=max(10000, m.ngeom * 2 + 100))
     n = 0
@@ -236,7 +261,7 @@ def _render_in_process(model, traj, path: Path, width: int, height: int, max_fps
             if m.nlight == 0:
                 _add_sun(renderer.scene, mujoco, traj.xpos[i, root])
             px = renderer.render()
-            lines = [s for s in (head, "   ".join(s for s in (fit, spd) if s),
+            lines = [s for s in (head, "   ".join(s for s in (fit, spd) if s), duty,
                                  f"t = {traj.time[i] - traj.time[0]:6.2f} s") if s]
             writer.send(np.ascontiguousarray(_caption(px, lines, font)))
             n += 1
@@ -244,7 +269,28 @@ def _render_in_process(model, traj, path: Path, width: int, height: int, max_fps
         renderer.close()
         writer.close()
     return {"path": str(path), "frames": n, "fps": fps_out, "width": width, "height": height,
-            "seconds": round(time.perf_counter() - t0, 2), "backend": gl.in_process_backend()}
+            "seconds": round(time.perf_counter() - t0, 2), "backend": gl.in_process_backend(),
+            "caption": lines[:-1] if n else []}
+
+
+def caption_metadata(info: dict) -> str:
+    """The caption's numbers as JSON, stored in the MP4's ``comment`` tag (ffprobe shows it)."""
+    keep = {k: info[k] for k in ("scenario", "pattern", "generation", "fitness", "speed_bl_s", "duty_factor",
+                                 "duty_from_s") if k in info}
+    return json.dumps(keep, separators=(",", ":"), default=float)
+
+
+def read_metadata(path: str | Path) -> dict:
+    """The JSON in an MP4's ``comment`` tag, read with imageio-ffmpeg's bundled ffmpeg."""
+    import re
+
+    import imageio_ffmpeg
+    p = subprocess.run([imageio_ffmpeg.get_ffmpeg_exe(), "-hide_banner", "-i", str(path), "-f", "ffmetadata", "-"],
+                       capture_output=True, text=True)
+    m = re.search(r"^comment=(.*)$", p.stdout, re.M)
+    if not m:
+        raise ValueError(f"{path}: no comment tag")
+    return json.loads(m.group(1).replace("\\=", "=").replace("\\;", ";").replace("\\#", "#"))
 
 
 def render_video(model, traj, path: str | Path, *, width: int = 640, height: int = 480, max_fps: float = 30.0,

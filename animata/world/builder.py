@@ -140,7 +140,7 @@ def build_world(scenario: Scenario, creature: CreatureInfo, substeps: int = 0, i
         f.type = mujoco.mjtGeom.mjGEOM_PLANE
         f.size = [scenario.floor_size / 2, scenario.floor_size / 2, 0.1]
         f.pos = [0, 0, 0]
-        f.rgba = [0.55, 0.5, 0.42, 1]
+        f.rgba = [0.62, 0.66, 0.68, 1]  # cool grey: the brown salamander stands out
         f.friction = [scenario.floor_friction, 0.005, 0.0001]
     for i, t in enumerate(scenario.terrain):
         _add_solid(wb, t, f"terrain/{i}", [0.5, 0.46, 0.38, 1], scenario.floor_friction)

@@ -32,12 +32,17 @@ function buildUI(facts) {
     ['scenario', facts.scenario], ['pattern', facts.pattern], ['generation', facts.generation],
     ['fitness', typeof facts.fitness === 'number' ? facts.fitness.toPrecision(4) : facts.fitness],
     ['creature', facts.creature], ['duration', facts.duration_s !== undefined ? `${facts.duration_s} s` : undefined],
-    ['speed', facts.speed_bl_s !== undefined ? `${facts.speed_bl_s} body lengths/s` : undefined],
+    ['speed', facts.speed_bl_s !== undefined ? `${facts.speed_bl_s.toFixed(3)} body lengths/s` : undefined],
+    [facts.duty_from_s ? `duty factor (t ≥ ${facts.duty_from_s} s)` : 'duty factor', facts.duty_factor
+      ? Object.entries(facts.duty_factor).map(([k, v]) => `${k.replace(/^foot_/, '')} ${v.toFixed(2)}`).join('  ')
+      : undefined],
   ];
   for (const [k, v] of rows) {
     if (v === undefined || v === null) continue;
     const r = el('div', { class: 'row' });
     r.append(el('span', { class: 'k' }, k), el('span', { class: 'v' }, String(v)));
+    const def = (facts.definitions || {})[k === 'speed' ? 'speed_bl_s' : k.startsWith('duty') ? 'duty_factor' : ''];
+    if (def) r.title = def;
     panel.append(r);
   }
   const bar = el('div', { id: 'controls' });

@@ -11,6 +11,7 @@ from animata.errors import UserError
 COMMANDS = {
     "evolve": "evolve",
     "render": "render",
+    "blender": "blender",
     "analyze": "analyze",
     "bench": "bench",
     "compare": "compare",

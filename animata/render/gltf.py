@@ -154,6 +154,30 @@ def geom_mesh(model, g: int, plane_half: float):
     return None
 
 
+def srgb_to_linear(c: float) -> float:
+    """One sRGB channel (0-1) as linear light, the way glTF's baseColorFactor is read."""
+    return c / 12.92 if c <= 0.04045 else ((c + 0.055) / 1.055) ** 2.4
+
+
+def triangle_areas(pos, idx) -> np.ndarray:
+    """Area of each triangle of an indexed mesh (pos (n, 3), idx (3m,))."""
+    t = np.asarray(pos, float)[np.asarray(idx, int).reshape(-1, 3)]
+    return 0.5 * np.linalg.norm(np.cross(t[:, 1] - t[:, 0], t[:, 2] - t[:, 0]), axis=1)
+
+
+def drop_degenerate(pos, nrm, idx, rel: float = 1e-9):
+    """The mesh without zero-area triangles (a UV sphere's pole rows collapse to a point: 2 x n_lon
+    slivers that renderers shade as a dark spot), and without the vertices only they used."""
+    pos, nrm, idx = np.asarray(pos, float), np.asarray(nrm, float), np.asarray(idx, int)
+    if not len(idx):
+        return pos, nrm, idx
+    size = float(np.ptp(pos, axis=0).max()) or 1.0
+    keep = triangle_areas(pos, idx) > rel * size * size
+    tri = idx.reshape(-1, 3)[keep]
+    used, inverse = np.unique(tri.ravel(), return_inverse=True)
+    return pos[used], nrm[used], inverse.astype(np.int64)
+
+
 # ---------------------------------------------------------------- writer
 class _Builder:
     def __init__(self):
@@ -182,7 +206,10 @@ class _Builder:
         return len(self.g.accessors) - 1
 
     def material(self, rgba, emissive=None, double=False) -> int:
+        # MuJoCo's rgba are display (sRGB) colours; glTF's colour factors are linear
         rgba = [float(min(1.0, max(0.0, c))) for c in rgba]
+        rgba = [*(srgb_to_linear(c) for c in rgba[:3]), rgba[3]]
+        emissive = [srgb_to_linear(min(1.0, max(0.0, float(c)))) for c in emissive] if emissive else None
         key = (tuple(round(c, 4) for c in rgba), tuple(emissive or ()), double)
         if key not in self.materials:
             m = G.Material(name=f"rgba_{'_'.join(f'{c:.2f}' for c in rgba)}",
@@ -196,6 +223,7 @@ class _Builder:
         return self.materials[key]
 
     def mesh(self, name: str, pos, nrm, idx, material: int) -> int:
+        pos, nrm, idx = drop_degenerate(pos, nrm, idx)
         pa = self.accessor(np.asarray(pos, np.float32), "VEC3", ARRAY_BUFFER, minmax=True)
         na = self.accessor(np.asarray(nrm, np.float32), "VEC3", ARRAY_BUFFER)
         ia = self.accessor(np.asarray(idx, np.uint32), "SCALAR", ELEMENT_ARRAY_BUFFER)

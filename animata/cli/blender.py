@@ -1,0 +1,61 @@
+"""`animata blender DIR`: open a run's best.glb in a headless Blender, save best.blend, render a still."""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("blender", help="a run's animation as a Blender scene (best.blend), a still or PNG frames",
+                       description="Import DIR/best.glb into a headless Blender (blender on PATH or $BLENDER), set "
+                                   "the frame rate and the frame range to the whole episode, add a camera that "
+                                   "follows the creature and a sun, save DIR/best.blend, and render a still or a "
+                                   "PNG sequence if asked.")
+    p.add_argument("dir", metavar="DIR", type=Path, help="run directory holding best.glb (`animata render DIR`)")
+    p.add_argument("--glb", type=Path, metavar="PATH", help="the glTF to import (default DIR/best.glb)")
+    p.add_argument("--blend", type=Path, metavar="PATH", help="where to save the scene (default DIR/best.blend)")
+    p.add_argument("--still", nargs="?", type=Path, const=True, metavar="PNG",
+                   help="render one frame to PNG (default DIR/blender.png)")
+    p.add_argument("--frame", type=int, metavar="N", help="the still's frame (default: the middle of the episode)")
+    p.add_argument("--frames", type=Path, metavar="DIR2", help="render the whole episode as PNGs into DIR2")
+    p.add_argument("--frame-step", type=int, default=2, metavar="K",
+                   help="every K-th frame for --frames (default 2: 30 images per second of a 60 fps run)")
+    p.add_argument("--size", default="640x480", metavar="WxH", help="image size (default 640x480)")
+    p.add_argument("--engine", choices=["workbench", "eevee", "cycles"], default="workbench",
+                   help="render engine (default workbench: fast; cycles: path-traced on the CPU, slow)")
+    p.add_argument("--force", action="store_true", help="overwrite an existing .blend or still")
+    p.add_argument("--json", action="store_true", help="print what was done as JSON")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from animata.errors import UserError
+    from animata.render.blender import find_blender, run_blender
+
+    run_dir = Path(args.dir)
+    glb = args.glb or run_dir / "best.glb"
+    if not glb.is_file():
+        raise UserError(f"no {glb}: write it first with `animata render {run_dir} --no-video`")
+    find_blender()  # one line on how to get it, before anything else
+    try:
+        w, h = (int(v) for v in args.size.lower().split("x"))
+    except ValueError:
+        raise UserError(f"--size must look like 640x480, got {args.size!r}") from None
+    blend = args.blend or run_dir / "best.blend"
+    still = (run_dir / "blender.png" if args.still is True else args.still) if args.still else None
+    existing = [str(p) for p in (blend, still) if p is not None and Path(p).exists()]
+    if existing and not args.force:
+        raise UserError(f"refusing to overwrite {', '.join(existing)} (use --force)")
+    if args.frame_step < 1:
+        raise UserError(f"--frame-step must be >= 1, got {args.frame_step}")
+    rep = run_blender(glb, blend=blend, still=still, still_frame=args.frame, frames_dir=args.frames,
+                      frame_step=args.frame_step, size=(w, h), engine=args.engine)
+    if args.json:
+        print(json.dumps(rep, indent=2))
+    else:
+        print(f"Blender {rep['blender']}: {rep['objects']} objects, {rep['actions']} actions, "
+              f"{rep['fps']:g} fps, frames {rep['frame_start']}-{rep['frame_end']}")
+        for k in ("blend", "still", "frames_dir"):
+            if k in rep:
+                print(f"{k:>10}: {rep[k]}")
+    return 0

@@ -1,0 +1,155 @@
+"""Runs inside Blender (``blender --background --factory-startup --python THIS -- JOB.json``).
+
+Blender's own Python runs this file, not animata's: it uses only the standard library, numpy
+and ``bpy``, and reads everything from the job file that :mod:`animata.render.blender` writes:
+
+* ``glb``: the animata glTF to import; ``fps``: its keyframe rate (60);
+* ``follow``: [[frame, x, y, z], ...] the smoothed middle of creature 0 (MuJoCo = Blender
+  coordinates: Blender's importer turns glTF's Y-up back into Z-up, cancelling the file's root);
+* ``camera_offset`` [dx, dy, dz] from that point, ``fov_deg`` (vertical), ``body_length_m``;
+* ``blend`` (save the scene there), ``still`` + ``still_frame``, ``frames_dir`` + ``frame_step``,
+  ``size`` [w, h], ``engine`` (BLENDER_WORKBENCH, BLENDER_EEVEE, CYCLES);
+* ``probe_body`` + ``probe_frames``: report that object's world position at those frames;
+* ``report``: where to write what was done (JSON).
+
+Debian's Blender 3.4.1 needs two workarounds (docs/render.md): its glTF importer imports numpy,
+which the Debian package does not pull in (python3-numpy), and then uses ``numpy.bool``, an
+alias numpy 1.24 removed; ``numpy.bool = bool`` restores it before the importer runs. And
+importing an animation does not set the scene's frame range or frame rate, so both are set
+here: the rate before the import (the importer turns keyframe seconds into frames with it), the
+range from the imported keyframes afterwards.
+"""
+import json
+import math
+import sys
+
+try:
+    import numpy
+except ImportError:  # the importer needs it; say so in one line instead of its traceback
+    print("animata-blender: error: Blender's Python has no numpy (Debian/Ubuntu: apt-get install python3-numpy)",
+          file=sys.stderr)
+    sys.exit(3)
+if not hasattr(numpy, "bool"):
+    numpy.bool = bool  # Blender 3.4's glTF importer still uses the alias numpy 1.24 removed
+
+import bpy  # noqa: E402
+
+
+def _keys(points):
+    return [k.co[0] for k in points]
+
+
+def main(job_path: str) -> None:
+    with open(job_path) as f:
+        job = json.load(f)
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    sc = bpy.context.scene
+    fps = float(job["fps"])
+    # Blender's frame rate is fps / fps_base with an integer fps
+    sc.render.fps = max(1, int(round(fps)))
+    sc.render.fps_base = sc.render.fps / fps
+    bpy.ops.import_scene.gltf(filepath=job["glb"])
+    keys = [x for a in bpy.data.actions for fc in a.fcurves for x in _keys(fc.keyframe_points)]
+    if keys:
+        sc.frame_start, sc.frame_end = int(math.floor(min(keys))), int(math.ceil(max(keys)))
+    sc.frame_current = sc.frame_start
+
+    # the follow target: an empty keyframed along the creature's smoothed middle
+    follow = bpy.data.objects.new("animata_follow", None)
+    sc.collection.objects.link(follow)
+    pts = job.get("follow") or []
+    if pts:
+        follow.location = pts[0][1:]
+        follow.animation_data_create()
+        act = bpy.data.actions.new("animata_follow")
+        follow.animation_data.action = act
+        for axis in range(3):
+            fc = act.fcurves.new("location", index=axis)
+            fc.keyframe_points.add(len(pts))
+            flat = []
+            for p in pts:
+                flat += [float(p[0]), float(p[1 + axis])]
+            fc.keyframe_points.foreach_set("co", flat)
+            for k in fc.keyframe_points:
+                k.interpolation = "LINEAR"
+            fc.update()
+
+    cam_data = bpy.data.cameras.new("animata_camera")
+    cam_data.sensor_fit = "VERTICAL"
+    cam_data.angle_y = math.radians(float(job.get("fov_deg", 45.0)))
+    L = float(job.get("body_length_m", 1.0))
+    cam_data.clip_start = max(0.01, 0.02 * L)
+    cam_data.clip_end = 1000.0
+    cam = bpy.data.objects.new("animata_camera", cam_data)
+    sc.collection.objects.link(cam)
+    cam.location = job["camera_offset"]
+    c = cam.constraints.new("COPY_LOCATION")
+    c.target = follow
+    c.use_offset = True
+    t = cam.constraints.new("TRACK_TO")
+    t.target = follow
+    t.track_axis = "TRACK_NEGATIVE_Z"
+    t.up_axis = "UP_Y"
+    sc.camera = cam
+
+    sun_data = bpy.data.lights.new("animata_sun", "SUN")
+    sun_data.energy = 3.0
+    sun_data.angle = math.radians(5.0)
+    sun = bpy.data.objects.new("animata_sun", sun_data)
+    sun.rotation_euler = (math.radians(35.0), math.radians(-20.0), math.radians(30.0))
+    sc.collection.objects.link(sun)
+    world = bpy.data.worlds.new("animata_world")
+    world.color = (0.75, 0.83, 0.9)  # the viewer's sky
+    sc.world = world
+
+    sc.render.engine = job.get("engine", "BLENDER_WORKBENCH")
+    if sc.render.engine == "BLENDER_WORKBENCH":
+        sh = sc.display.shading
+        sh.light = "STUDIO"
+        sh.studio_light = "outdoor.sl"
+        sh.color_type = "MATERIAL"
+        sh.show_shadows = True
+        sh.show_cavity = False
+    elif sc.render.engine == "CYCLES":
+        sc.cycles.samples = int(job.get("samples", 32))
+        sc.cycles.device = "CPU"
+    sc.view_settings.view_transform = "Standard"  # colours as in the video and the viewer (not Filmic)
+    sc.render.resolution_x, sc.render.resolution_y = job.get("size", [640, 480])
+    sc.render.resolution_percentage = 100
+    sc.render.image_settings.file_format = "PNG"
+
+    report = {"blender": bpy.app.version_string, "fps": sc.render.fps / sc.render.fps_base,
+              "frame_start": sc.frame_start, "frame_end": sc.frame_end,
+              "key_min": min(keys) if keys else None, "key_max": max(keys) if keys else None,
+              "objects": len(bpy.data.objects), "actions": len(bpy.data.actions),
+              "keys_per_action": max((len(fc.keyframe_points) for a in bpy.data.actions for fc in a.fcurves),
+                                     default=0)}
+    probe = job.get("probe_body")
+    if probe:
+        obj = next((o for o in bpy.data.objects if o.get("mujoco_body") == probe), None)
+        report["probe"] = {}
+        if obj is not None:
+            for f in job.get("probe_frames", []):
+                sc.frame_set(int(f))
+                report["probe"][str(int(f))] = list(obj.matrix_world.translation)
+    if job.get("blend"):
+        sc.frame_set(sc.frame_start)
+        bpy.ops.wm.save_as_mainfile(filepath=job["blend"])
+        report["blend"] = job["blend"]
+    if job.get("still"):
+        sc.frame_set(int(job.get("still_frame", sc.frame_start)))
+        sc.render.filepath = job["still"]
+        bpy.ops.render.render(write_still=True)
+        report["still"] = job["still"]
+        report["still_frame"] = sc.frame_current
+    if job.get("frames_dir"):
+        sc.frame_step = max(1, int(job.get("frame_step", 1)))
+        sc.render.filepath = job["frames_dir"].rstrip("/") + "/frame_"
+        bpy.ops.render.render(animation=True)
+        report["frames_dir"] = job["frames_dir"]
+    with open(job["report"], "w") as f:
+        json.dump(report, f)
+
+
+if __name__ == "__main__":
+    main(sys.argv[sys.argv.index("--") + 1])

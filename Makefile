@@ -5,7 +5,7 @@ VENV ?= .venv
 PY := $(VENV)/bin/python
 PIP := $(PY) -m pip
 VIEWER := animata/render/viewer
-APT_PACKAGES := libegl1 libegl-mesa0 libgl1-mesa-dri libosmesa6 chromium
+APT_PACKAGES := libegl1 libegl-mesa0 libgl1-mesa-dri libosmesa6 chromium blender python3-numpy
 OUT ?= runs/quick-$(shell date +%Y%m%d-%H%M%S)
 
 .PHONY: setup system viewer demo test bench clean
@@ -18,7 +18,8 @@ $(VENV)/.installed: pyproject.toml
 
 setup: $(VENV)/.installed viewer
 
-# System libraries: headless OpenGL (EGL, OSMesa fallback) for video, Chromium for the viewer's tests.
+# System packages: headless OpenGL (EGL, OSMesa fallback) for video, Chromium for the viewer's tests,
+# Blender (+ the numpy its glTF importer needs) for `animata blender` and its test.
 system:
 	@missing=""; for p in $(APT_PACKAGES); do dpkg -s $$p >/dev/null 2>&1 || missing="$$missing $$p"; done; \
 	if [ -n "$$missing" ]; then \

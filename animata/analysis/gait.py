@@ -414,7 +414,8 @@ def analyze_trajectory(traj, model, skip_s: float = metrics.GAIT_SKIP_S, min_med
     out = {"scenario": meta.get("scenario"), "pattern": meta.get("pattern"),
            "pattern_name": meta.get("pattern_name"), "generation": meta.get("generation"),
            "fitness": meta.get("fitness"), "pattern_fitness": meta.get("pattern_fitness"),
-           "unstable": meta.get("unstable"), "body_length_m": L, "fps": fps,
+           "unstable": meta.get("unstable"), "body_length_m": L, "fps": fps, "gait_from_s": skip / fps,
+           "definitions": dict(metrics.DEFINITIONS),
            "target": None if target is None else [float(v) for v in target], "flee": flee,
            "creatures": creatures}
     if len(creatures) > 1:

@@ -71,14 +71,20 @@ def _gait_lines(c: dict, indent: str = "  ") -> list[str]:
     if "heading_error_mean_deg" in c:
         lines.append(f"{indent}heading error      mean {_f(c['heading_error_mean_deg'], '.0f')} deg,"
                      f" final {_f(c['heading_error_final_deg'], '.0f')} deg")
+    if w.get("reason"):
+        lines.append(f"{indent}body wave          not measured: {w['reason']}")
+    else:
+        lines += [
+            f"{indent}body frequency     {_f(w.get('frequency_hz'), '.2f')} Hz (peak shared by"
+            f" {_f(100 * w['shared_by'] if w.get('shared_by') is not None else None, '.0f')}% of spine joints),"
+            f" stride {_f(c.get('stride_bl_per_cycle'), '.3f')} BL/cycle",
+            f"{indent}body wave          {w.get('wave')}: {_f(w.get('waves_per_body_length'), '.2f')} waves/body"
+            f" length, collinearity {_f(w.get('collinearity'), '.2f')}",
+            f"{indent}spine lags (deg)   [{lags}] (positive: head leads)",
+        ]
     lines += [
-        f"{indent}body frequency     {_f(w.get('frequency_hz'), '.2f')} Hz (peak shared by"
-        f" {_f(100 * w['shared_by'] if w.get('shared_by') is not None else None, '.0f')}% of spine joints),"
-        f" stride {_f(c.get('stride_bl_per_cycle'), '.3f')} BL/cycle",
-        f"{indent}body wave          {w.get('wave')}: {_f(w.get('waves_per_body_length'), '.2f')} waves/body length,"
-        f" collinearity {_f(w.get('collinearity'), '.2f')}",
-        f"{indent}spine lags (deg)   [{lags}] (positive: head leads)",
-        f"{indent}duty factors       {duty} (touchdowns {_f(c.get('touchdowns_hz'), '.2f')}/s per foot)",
+        f"{indent}duty factors       {duty or 'n/a (no foot* geoms)'}"
+        f" (touchdowns {_f(c.get('touchdowns_hz'), '.2f')}/s per foot)",
         f"{indent}under water        {_f(100 * c.get('submerged_fraction', 0), '.0f')}% of frames (head S_P = 1)",
     ]
     if "cost_of_transport" in c:
@@ -100,6 +106,9 @@ def text_report(r: dict) -> str:
         lines.append("(optical sensors zeroed)")
     if r.get("blind_to_others"):
         lines.append("(other creatures not perceived)")
+    if r.get("gait_from_s") is not None:
+        lines.append(f"(speed: centre of mass, net displacement over the whole episode / duration / body length;"
+                     f" gait metrics and duty factors from t = {r['gait_from_s']:g} s; docs/scenarios.md)")
     for c in r["creatures"]:
         lines.append(f"creature {c['creature']}:")
         lines += _gait_lines(c)

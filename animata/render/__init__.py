@@ -151,7 +151,7 @@ def facts(model, traj) -> dict:
         if duration > 0 and np.isfinite(h["speed_bl_s"]):
             out["speed_bl_s"] = round(h["speed_bl_s"], 4)
         if h["duty_factor"]:
-            out["duty_factor"] = {k: round(v, 3) for k, v in h["duty_factor"].items()}
+            out["duty_factor"] = {k: round(v, 4) for k, v in h["duty_factor"].items()}
             out["duty_from_s"] = round(h["gait_from_s"], 3)
         out["definitions"] = dict(metrics.DEFINITIONS)
     return out

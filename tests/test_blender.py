@@ -1,0 +1,83 @@
+"""`animata blender DIR` with the real, headless Blender (Debian's package; `make system` installs it)
+on a real run's glb, and the one line it prints when Blender is missing."""
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from run_fixture import tiny_run
+
+pytestmark = pytest.mark.xdist_group("blender")
+
+
+@pytest.fixture(scope="module")
+def run(tmp_path_factory):
+    out = tiny_run(tmp_path_factory.mktemp("blender") / "run", video=False)
+    from animata.replay import replay_run
+    model, traj = replay_run(out, 0)
+    return out, model, traj
+
+
+def test_blender_is_installed():
+    # CI installs it (Makefile APT_PACKAGES); a missing Blender is a failure, not a skip
+    assert shutil.which("blender") or os.environ.get("BLENDER"), \
+        "Blender is not installed: apt-get install blender python3-numpy (make system)"
+
+
+def test_blender_imports_the_glb_with_the_whole_episode_at_60_fps(run):
+    out, model, traj = run
+    p = subprocess.run([sys.executable, "-m", "animata", "blender", str(out), "--still", "--json"],
+                       capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0, p.stderr[-2000:]
+    rep = json.loads(p.stdout)
+    T = len(traj.time)
+    assert rep["fps"] == pytest.approx(60.0)
+    # every keyframe of every imported action lies in the scene's frame range, which is the whole episode
+    assert rep["key_min"] == pytest.approx(0.0) and rep["key_max"] == pytest.approx(T - 1)
+    assert rep["frame_start"] <= rep["key_min"] and rep["frame_end"] >= rep["key_max"]
+    assert rep["frame_start"] == 0 and rep["frame_end"] == T - 1
+    assert rep["keys_per_action"] == T
+    # the head's world position in Blender at the first, middle and last frame = the simulation's, to 1 mm
+    head = model.body("c0/head").id
+    assert rep["body"] == "c0/head"
+    assert sorted(int(f) for f in rep["probe"]) == [0, (T - 1) // 2, T - 1]
+    moved = np.linalg.norm(traj.xpos[-1, head] - traj.xpos[0, head])
+    assert moved > 0.01  # the check below is not trivially met by a creature standing still
+    for f, pos in rep["probe"].items():
+        err = np.abs(np.array(pos) - traj.xpos[int(f), head]).max()
+        assert err < 1e-3, (f, pos, traj.xpos[int(f), head])
+    # the scene was saved and the still shows something besides the background
+    assert (out / "best.blend").stat().st_size > 100_000
+    from PIL import Image
+    img = np.asarray(Image.open(out / "blender.png").convert("RGB"), float)
+    assert img.shape == (480, 640, 3)
+    assert img.std(axis=(0, 1)).max() > 5.0
+
+
+def test_blender_refuses_to_overwrite_without_force(run):
+    out, _, _ = run
+    (out / "mine.blend").write_bytes(b"x")
+    p = subprocess.run([sys.executable, "-m", "animata", "blender", str(out), "--blend", str(out / "mine.blend")],
+                       capture_output=True, text=True, timeout=60)
+    assert p.returncode == 2 and "refusing to overwrite" in p.stderr
+    assert (out / "mine.blend").read_bytes() == b"x"
+
+
+def test_without_blender_one_line_says_how_to_get_it(run, tmp_path):
+    out, _, _ = run
+    env = {k: v for k, v in os.environ.items() if k != "BLENDER"}
+    env["PATH"] = str(tmp_path)  # no blender here
+    p = subprocess.run([sys.executable, "-m", "animata", "blender", str(out)], capture_output=True, text=True,
+                       timeout=60, env=env)
+    assert p.returncode != 0
+    assert "Traceback" not in p.stderr
+    lines = p.stderr.strip().splitlines()
+    assert len(lines) == 1, p.stderr
+    assert "apt-get install blender" in lines[0] and "blender.org" in lines[0]
+    assert not (tmp_path / "best.blend").exists()

@@ -105,3 +105,51 @@ def test_cli_render_refuses_to_overwrite_without_force(tmp_path):
     assert (tmp_path / "best.glb").read_bytes() == b"old"
     with pytest.raises(UserError, match="not a run directory"):
         cli.run(ap.parse_args(["render", str(tmp_path / "missing")]))
+
+
+@pytest.fixture()
+def saved(monkeypatch):
+    """The figures as matplotlib objects, captured where plots.py saves them."""
+    from animata.render import plots
+    figs = {}
+    real = plots._save
+
+    def keep(fig, path, numbers=None):
+        figs[Path(path).stem] = fig
+        return real(fig, path, numbers)
+    monkeypatch.setattr(plots, "_save", keep)
+    return figs
+
+
+def test_fitness_plot_has_whole_generations_and_a_unit(world, tmp_path, saved):
+    model, traj = world
+    write_plots(model, traj, tmp_path / "plots", _history(tmp_path / "history.csv", n=3))
+    ax = saved["fitness"].axes[0]
+    ticks = [t for t in ax.get_xticks() if ax.get_xlim()[0] <= t <= ax.get_xlim()[1]]
+    assert ticks and all(float(t).is_integer() for t in ticks), ticks
+    assert "m/s" in ax.get_ylabel()
+
+
+def test_joint_plot_title_says_spine_only_for_a_creature_with_one(world, tmp_path, saved):
+    import mujoco
+    model, traj = world
+    write_plots(model, traj, tmp_path / "a", None)
+    assert saved["joint_angles"].axes[0].get_title().startswith("Spine joint angles")
+    # the box walker (a box and four legs) has no spine: its hips are not called one
+    from animata.creature.loader import attach_creature, load_creature
+    info = load_creature(str(Path(__file__).resolve().parents[1] / "examples" / "creatures" / "box_walker.xml"))
+    spec = mujoco.MjSpec()
+    spec.worldbody.add_geom(name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[5, 5, 0.1])
+    attach_creature(spec, info, "c0/")
+    m = spec.compile()
+    d = mujoco.MjData(m)
+    mujoco.mj_forward(m, d)
+    from animata.trajectory import Trajectory
+    T = 30
+    t = Trajectory(time=np.arange(T) / 60, qpos=np.tile(d.qpos, (T, 1)), xpos=np.tile(d.xpos, (T, 1, 1)),
+                   xquat=np.tile(d.xquat, (T, 1, 1)), ctrl=np.zeros((T, m.nu)), cpg=np.zeros((T, 1, m.nu)),
+                   joint_angle=np.zeros((T, 1, m.nu)), sensors=np.zeros((T, 1, 2, 3)),
+                   contacts=np.ones((T, 1, 4)), lights=[], meta={"fps": 60.0})
+    write_plots(m, t, tmp_path / "b", None)
+    title = saved["joint_angles"].axes[0].get_title()
+    assert "no spine" in title and not title.startswith("Spine")

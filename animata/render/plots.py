@@ -240,8 +240,9 @@ def plot_footfall(model, traj, path: Path) -> Path:
         ax.set_ylim(n - 0.5, -0.5)
         if skip > 0:
             ax.axvspan(traj.time[0], traj.time[0] + skip, color="0.85", zorder=0)
-            ax.text(traj.time[0] + skip / 2, -0.45, "start-up,\nnot counted", ha="center", va="top", fontsize=7,
-                    color="0.35")
+            ax.text(traj.time[0] + skip / 2, n - 0.5, "start-up:\nnot counted", ha="center", va="bottom",
+                    fontsize=7, color="0.3", bbox={"boxstyle": "round,pad=0.2", "fc": "white", "ec": "none",
+                                                   "alpha": 0.85}, zorder=5)
     else:
         ax.text(0.5, 0.5, "no foot contacts recorded", ha="center", transform=ax.transAxes)
     ax.set_xlim(traj.time[0], traj.time[-1] + dt)

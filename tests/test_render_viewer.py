@@ -59,6 +59,14 @@ def test_viewer_loads_offline_without_console_errors(page, world):
         assert pg.locator(sel).count() == 1, sel
     assert "generation" in pg.inner_text("#facts") and "fixture" in pg.inner_text("#facts")
     assert "body lengths/s" in pg.inner_text("#facts")
+    # the rows docs/render.md promises, with the numbers of animata.render.facts
+    from animata.render import facts
+    want = facts(*world)
+    rows = dict(zip(pg.locator("#facts .k").all_inner_texts(), pg.locator("#facts .v").all_inner_texts()))
+    assert rows["creature"] == "fixture-salamander"
+    assert rows["speed"] == f"{want['speed_bl_s']:.3f} body lengths/s"
+    duty = next(v for k, v in rows.items() if k.startswith("duty factor"))
+    assert duty.split() == [x for f, d in want["duty_factor"].items() for x in (f.removeprefix("foot_"), f"{d:.2f}")]
 
 
 def test_seeking_puts_bodies_where_the_simulation_had_them(page, world):

@@ -102,6 +102,12 @@ def main(job_path: str) -> None:
     world.color = (0.75, 0.83, 0.9)  # the viewer's sky
     sc.world = world
 
+    # Workbench draws a material's viewport colour, which the importer leaves at the default grey:
+    # give it the glTF base colour (the Principled BSDF's), as EEVEE and Cycles show it
+    for mat in bpy.data.materials:
+        bsdf = mat.node_tree.nodes.get("Principled BSDF") if mat.use_nodes and mat.node_tree else None
+        if bsdf is not None:
+            mat.diffuse_color = tuple(bsdf.inputs["Base Color"].default_value)
     sc.render.engine = job.get("engine", "BLENDER_WORKBENCH")
     if sc.render.engine == "BLENDER_WORKBENCH":
         sh = sc.display.shading

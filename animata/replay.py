@@ -105,10 +105,10 @@ def simulate_genome(world: World, cfg, genome: np.ndarray, pattern: int, steps: 
     body_names = [mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_BODY, i) or "world" for i in range(m.nbody)]
     lights = [{"pos": list(map(float, l[:3])), "brightness": float(l[3])} for l in world.lights(pattern)]
     info = dict(meta or {})
+    info.setdefault("creature", _creature_name(world.creature))  # what the products call it
     info.update({"pattern": pattern, "pattern_name": world.scenario.patterns[pattern].name,
                  "scenario": world.scenario.name, "fps": 1.0 / world.dt, "body_names": body_names,
-                 "n_creatures": world.n_creatures, "creature": _creature_name(world.creature),
-                 "creature_length_m": world.creature.length_m,
+                 "n_creatures": world.n_creatures, "creature_length_m": world.creature.length_m,
                  "creature_mass_kg": world.creature.mass_kg, "dof_joints": world.creature.dof_joints,
                  "feet": world.creature.feet, "water_surface_z": world.scenario.water_surface,
                  "pattern_fitness": float((res.V * res.L).sum()), "V": float(res.V.sum()),
@@ -140,5 +140,7 @@ def replay_run(run_dir: Path, pattern: int = 0) -> tuple[mujoco.MjModel, Traject
         raise UserError(f"--pattern must be in [0, {n - 1}] for scenario {world.scenario.name}, got {pattern}")
     meta = {"generation": best["generation"], "fitness": best["fitness"], "optimizer": best.get("optimizer", "ga"),
             "run_dir": str(run_dir)}
+    if cfg.run.creature:  # the original file's name, not the run's copy creature.xml
+        meta["creature"] = Path(cfg.run.creature).name
     traj, _ = simulate_genome(world, cfg, best["genome"], pattern, meta=meta)
     return world.model, traj

@@ -66,5 +66,7 @@ def test_box_walker_run_gets_limb_metrics_and_says_why_no_wave(walker_run, capsy
     assert main(["analyze", str(walker_run)]) == 0
     text = capsys.readouterr().out
     assert "no spine" in text and "duty factors" in text and "foot_fl" in text
-    # its joint-angle plot does not call its hips a spine
-    assert (walker_run / "plots" / "joint_angles.png").is_file()
+    # the products name the creature by its file
+    import pygltflib
+    facts = pygltflib.GLTF2().load(str(walker_run / "best.glb")).asset.extras["facts"]
+    assert facts["creature"] == "box_walker.xml" and set(facts["duty_factor"]) == set(c["duty_factor"])

@@ -23,8 +23,10 @@ import numpy as np
 GAIT_SKIP_S = 1.0  # seconds of start-up transient left out of the gait metrics
 
 
-def gait_start(n_frames: int, fps: float, skip_s: float = GAIT_SKIP_S) -> int:
-    """First frame of the gait window: ``skip_s`` seconds in, at most a quarter of the episode."""
+def gait_start(n_frames: int, fps: float, skip_s: float | None = GAIT_SKIP_S) -> int:
+    """First frame of the gait window: ``skip_s`` seconds in (None: ``GAIT_SKIP_S``), at most a
+    quarter of the episode."""
+    skip_s = GAIT_SKIP_S if skip_s is None else skip_s
     return int(min(int(round(skip_s * fps)), n_frames // 4))
 
 

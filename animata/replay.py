@@ -83,6 +83,14 @@ class Recorder:
             creature_contacts=np.array(f["creature"]))
 
 
+def _creature_name(info) -> str:
+    """What the products call the creature: its file name, or the built-in salamander's name."""
+    import os
+
+    from animata.creature.loader import BUILTIN_NAME
+    return os.path.basename(info.path) if info.path else BUILTIN_NAME
+
+
 def simulate_genome(world: World, cfg, genome: np.ndarray, pattern: int, steps: int | None = None,
                     meta: dict | None = None, simulator=Simulator) -> tuple[Trajectory, EpisodeResult]:
     """One genome in one pattern, recorded frame by frame; `simulator` may be a Simulator subclass
@@ -97,6 +105,7 @@ def simulate_genome(world: World, cfg, genome: np.ndarray, pattern: int, steps: 
     body_names = [mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_BODY, i) or "world" for i in range(m.nbody)]
     lights = [{"pos": list(map(float, l[:3])), "brightness": float(l[3])} for l in world.lights(pattern)]
     info = dict(meta or {})
+    info.setdefault("creature", _creature_name(world.creature))  # what the products call it
     info.update({"pattern": pattern, "pattern_name": world.scenario.patterns[pattern].name,
                  "scenario": world.scenario.name, "fps": 1.0 / world.dt, "body_names": body_names,
                  "n_creatures": world.n_creatures, "creature_length_m": world.creature.length_m,
@@ -131,5 +140,7 @@ def replay_run(run_dir: Path, pattern: int = 0) -> tuple[mujoco.MjModel, Traject
         raise UserError(f"--pattern must be in [0, {n - 1}] for scenario {world.scenario.name}, got {pattern}")
     meta = {"generation": best["generation"], "fitness": best["fitness"], "optimizer": best.get("optimizer", "ga"),
             "run_dir": str(run_dir)}
+    if cfg.run.creature:  # the original file's name, not the run's copy creature.xml
+        meta["creature"] = Path(cfg.run.creature).name
     traj, _ = simulate_genome(world, cfg, best["genome"], pattern, meta=meta)
     return world.model, traj

@@ -71,6 +71,9 @@ class ANNSection:
     # rest pose (S_I - 1, cos(theta_A) - 1), so that near-constant inputs do not act as a large
     # random bias that drowns the light (docs/paper.md, "ANN inputs").
     inputs: str = "centred"
+    # The optical inputs S_L also connect straight to the output neurons, past the hidden layer's
+    # bottleneck (docs/paper.md, "Sight steers"): one more synapse per output neuron and sensor.
+    light_skip: bool = False
 
 
 @dataclass
@@ -120,7 +123,7 @@ class Config:
 # "Sight steers"): raw inputs, T = 4, the light at gain 1, no posture offsets, one motor synapse
 # per DOF, per-gene mutation. Kept runnable so the comparison can always be rerun.
 LITERAL_CONTROLLER = {
-    "ann": {"inputs": "raw", "light_gain": 1.0},
+    "ann": {"inputs": "raw", "light_gain": 1.0, "light_skip": False},
     "cpg": {"posture": 0.0, "phase_synapses": False},
     "ga": {"mutation": "gene"},
 }
@@ -254,7 +257,8 @@ def build(preset: str = "paper", file: str | Path | None = None, overrides: dict
 # Keys added after runs were already being made, with the value that reproduces those runs. A
 # saved config.toml holds every key, so a missing one means a run made before the key existed.
 LEGACY = {("ann", "light_gain"): 1.0, ("cpg", "posture"): 0.0, ("ann", "inputs"): "raw",
-          ("cpg", "phase_synapses"): False, ("ga", "mutation"): "gene", ("ga", "mutation_genes"): 4.0}
+          ("cpg", "phase_synapses"): False, ("ga", "mutation"): "gene", ("ga", "mutation_genes"): 4.0,
+          ("ann", "light_skip"): False}
 
 
 def from_dict(values: dict, source: str) -> Config:

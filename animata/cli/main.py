@@ -13,6 +13,7 @@ COMMANDS = {
     "render": "render",
     "blender": "blender",
     "analyze": "analyze",
+    "probe": "probe",
     "bench": "bench",
     "compare": "compare",
     "model": "model",

@@ -22,8 +22,13 @@ def layer(weights: np.ndarray, inputs: np.ndarray, temperature: float) -> np.nda
     return sigmoid(u, temperature)
 
 
-def forward(layers: list[np.ndarray], inputs: np.ndarray, temperature: float) -> np.ndarray:
+def forward(layers: list[np.ndarray], inputs: np.ndarray, temperature: float,
+            skip: np.ndarray | None = None) -> np.ndarray:
+    """skip (rows, n_skip): inputs that also reach the last layer directly (ann.light_skip), read
+    there after the hidden neurons' outputs."""
     v = inputs
-    for w in layers:
+    for i, w in enumerate(layers):
+        if skip is not None and i == len(layers) - 1 and i > 0:
+            v = np.concatenate([v, skip], axis=1)
         v = layer(w, v, temperature)
     return v

@@ -15,7 +15,9 @@ actuator, torque_i = gear_i * w_i * tanh((y_i - z_i) / scale). It lets evolution
 joint's sign and strength, which the two fixed antagonist groups of the CPG cannot
 (docs/paper.md, "CPG output"). With `phase=True` (config `cpg.phase_synapses`) there are two such
 synapses per DOF, c_i then s_i (all c, then all s), mixing the neuron's output with its quadrature
-so that each joint also gets its own phase (animata/control/cpg.py).
+so that each joint also gets its own phase (animata/control/cpg.py). With `skip` > 0 (config
+`ann.light_skip`) each output neuron also has one synapse from each sensor's S_L, past the hidden
+layer: its row is (hidden outputs, then S_L of each sensor, then the bias).
 """
 from __future__ import annotations
 
@@ -32,6 +34,7 @@ class Layout:
     motor: bool = True
     posture: bool = False
     phase: bool = False
+    skip: int = 0  # inputs that also reach the output layer directly (ann.light_skip: S_L of each sensor)
 
     @property
     def n_inputs(self) -> int:
@@ -44,7 +47,7 @@ class Layout:
     @property
     def shapes(self) -> list[tuple[int, int]]:
         if self.hidden:
-            return [(self.hidden, self.n_inputs + 1), (self.n_outputs, self.hidden + 1)]
+            return [(self.hidden, self.n_inputs + 1), (self.n_outputs, self.hidden + self.skip + 1)]
         return [(self.n_outputs, self.n_inputs + 1)]
 
     @property

@@ -173,7 +173,9 @@ def _naive_episode(task) -> tuple[float, float]:
         if cfg.ann.inputs == "centred":  # inputs relative to the upright rest pose
             s_i, cos_a = s_i - 1.0, cos_a - 1.0
         v = np.concatenate([np.stack([cfg.ann.light_gain * s_l, s_i, s_p], axis=-1).ravel(), cos_a, om])
-        for W in weights:  # eq. (4)-(5), one neuron layer at a time
+        for i, W in enumerate(weights):  # eq. (4)-(5), one neuron layer at a time
+            if lay.skip and i == len(weights) - 1:  # ann.light_skip: S_L reaches the outputs too
+                v = np.concatenate([v, cfg.ann.light_gain * s_l])
             v = ann.sigmoid(W[:, :-1] @ v + W[:, -1], cfg.ann.temperature)
         g, b, o = lay.cpg_parameters(v[None], c)
         torque = (cpg.step(g, b, offset=o, mix=motor[None])[0] if lay.phase

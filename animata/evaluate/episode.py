@@ -80,8 +80,9 @@ def limit_blas_threads(n: int = 1) -> bool:
 
 
 def layout_for(world: World, cfg: Config) -> Layout:
+    skip = world.n_sensors if cfg.ann.light_skip and cfg.ann.hidden else 0
     return Layout(world.n_sensors, world.n_dof, cfg.ann.hidden, cfg.cpg.motor_synapses, cfg.cpg.posture > 0,
-                  cfg.cpg.phase_synapses)
+                  cfg.cpg.phase_synapses, skip)
 
 
 @dataclass
@@ -193,7 +194,8 @@ class Simulator:
             sensed = sensed - self.input_rest
             cos_a = cos_a - 1.0
         inputs = np.concatenate([sensed.reshape(rows, -1), cos_a, om], axis=1)
-        out = ann.forward(weights, inputs, self.cfg.ann.temperature)
+        skip = sensed[..., 0].reshape(rows, -1) if self.layout.skip else None
+        out = ann.forward(weights, inputs, self.cfg.ann.temperature, skip)
         self.last_outputs = out
         g, b, o = self.layout.cpg_parameters(out, c)
         motor = self.motor[p.rows] if motor is None else motor

@@ -1,0 +1,152 @@
+"""One process at a time per run directory: an exclusive lock on DIR/run.lock.
+
+The lock is an OS-level ``flock(LOCK_EX | LOCK_NB)`` on the open file ``run.lock``, held for the
+life of the run (evolve, resume, render). The kernel drops it on any exit (return, exception,
+SIGKILL, crash), so a ``run.lock`` left behind by a dead process is stale and simply taken over:
+staleness is recognised by the flock succeeding, never by guessing from pids or times.
+
+The file holds JSON ``{"pid": int, "host": str, "started": float (unix time), "command": str}``
+describing the holder, for messages and for ``holder()``. It is written in place (not renamed:
+the lock belongs to the inode, a rename would give a second process a fresh, unlocked file),
+and only by the process that holds the lock.
+
+API: ``acquire(dir, command) -> handle`` (UserError naming the live pid if held),
+``release(handle)``, ``holder(dir) -> dict | None`` (None if nobody holds it; never disturbs a
+live holder).
+"""
+from __future__ import annotations
+
+import fcntl
+import json
+import os
+import socket
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+from animata.errors import UserError
+
+LOCK_NAME = "run.lock"
+
+
+@dataclass
+class Handle:
+    path: Path
+    fd: int | None
+
+
+def _read(fd: int) -> dict | None:
+    try:
+        os.lseek(fd, 0, os.SEEK_SET)
+        raw = b""
+        while chunk := os.read(fd, 65536):
+            raw += chunk
+        doc = json.loads(raw.decode() or "null")
+    except (OSError, ValueError, UnicodeDecodeError):
+        return None
+    return doc if isinstance(doc, dict) else None
+
+
+def _describe(info: dict | None) -> str:
+    if not info:
+        return "another process (its run.lock is not readable)"
+    pid = info.get("pid", "?")
+    host = info.get("host")
+    since = info.get("started")
+    when = ""
+    if isinstance(since, (int, float)):
+        when = f" since {time.strftime('%Y-%m-%d %H:%M:%S', time.localtime(since))}"
+    cmd = info.get("command")
+    return f"pid {pid}{f' on {host}' if host else ''}{when}{f' ({cmd})' if cmd else ''}"
+
+
+def default_command() -> str:
+    import shlex
+    argv = list(sys.argv)
+    if argv and argv[0].endswith(("__main__.py", "/animata")):
+        argv[0] = "animata"
+    return " ".join(shlex.quote(a) for a in argv)
+
+
+def acquire(run_dir: str | Path, command: str | None = None) -> Handle:
+    """Take the run directory's lock (creating the file); UserError if a live process holds it."""
+    d = Path(run_dir)
+    path = d / LOCK_NAME
+    try:
+        fd = os.open(path, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o666)
+    except OSError as e:
+        raise UserError(f"cannot lock run directory {d} ({e.strerror})") from None
+    for attempt in range(5):  # a holder() probe holds a shared lock for microseconds: retry briefly
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            break
+        except OSError:
+            if attempt == 4:
+                info = _read(fd)
+                os.close(fd)
+                raise UserError(f"{d} is in use by {_describe(info)}; wait for it to finish "
+                                "or stop it first") from None
+            time.sleep(0.02)
+    doc = {"pid": os.getpid(), "host": socket.gethostname(), "started": time.time(),
+           "command": command if command is not None else default_command()}
+    try:
+        data = json.dumps(doc).encode()
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, data, 0)
+        os.fsync(fd)
+    except OSError as e:
+        os.close(fd)
+        raise UserError(f"cannot lock run directory {d} ({e.strerror})") from None
+    return Handle(path, fd)
+
+
+def release(handle: Handle | None) -> None:
+    """Give the lock back. The file stays (unlinking it could race with a process taking it)."""
+    if handle is None or handle.fd is None:
+        return
+    fd, handle.fd = handle.fd, None
+    try:
+        os.ftruncate(fd, 0)  # no live holder: nothing to describe
+    except OSError:
+        pass
+    try:
+        fcntl.flock(fd, fcntl.LOCK_UN)
+    finally:
+        os.close(fd)
+
+
+def holder(run_dir: str | Path) -> dict | None:
+    """The live holder's record, or None when nobody holds the lock (no file, or a stale one).
+
+    Probes with a shared non-blocking flock on a separate descriptor, which fails while an
+    exclusive holder lives and is dropped at once otherwise; it never writes the file."""
+    path = Path(run_dir) / LOCK_NAME
+    try:
+        fd = os.open(path, os.O_RDONLY | os.O_CLOEXEC)
+    except OSError:
+        return None
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
+        except OSError:
+            return _read(fd) or {}
+        fcntl.flock(fd, fcntl.LOCK_UN)
+        return None
+    finally:
+        os.close(fd)
+
+
+class locked:
+    """``with locked(dir, command):`` acquire on entry, release on exit."""
+
+    def __init__(self, run_dir: str | Path, command: str | None = None):
+        self.run_dir, self.command, self.handle = run_dir, command, None
+
+    def __enter__(self) -> Handle:
+        self.handle = acquire(self.run_dir, self.command)
+        return self.handle
+
+    def __exit__(self, *exc) -> bool:
+        release(self.handle)
+        return False

@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from animata import config as config_mod
+from animata import rundir_lock
 from animata.config import Config
 from animata.creature.loader import CreatureInfo, load_creature
 from animata.errors import UserError
@@ -196,6 +197,7 @@ class RunResult:
     generations: int
     best_fitness: float
     interrupted: str | None
+    lock: object = None  # with evolve(keep_lock=True): the run directory's lock, still held
 
 
 def _fmt(x: float) -> str:
@@ -286,8 +288,12 @@ def resume_command(cfg: Config, out: Path, stored_generations: int | None = None
 
 
 def evolve(cfg: Config, out: Path, resume: bool = False, force: bool = False, progress: bool = True,
-           log=print, explicit: dict | None = None) -> RunResult:
+           log=print, explicit: dict | None = None, keep_lock: bool = False) -> RunResult:
     """Run (or, with resume, continue) the generations loop in `out`.
+
+    The directory's lock (animata.rundir_lock) is held from the first write to the return; with
+    `keep_lock` a successful call returns still holding it (RunResult.lock: release it with
+    rundir_lock.release), so that what follows (the final render) runs under the same lock.
 
     Everything that can be refused is checked before the first write: the directory, the
     checkpoint (format, checksums, configuration, optimizer state), the creature and scenario,
@@ -296,14 +302,45 @@ def evolve(cfg: Config, out: Path, resume: bool = False, force: bool = False, pr
     """
     out = Path(out)
     check_dir(out, resume, force)
+    if resume:
+        state, meta = load_checkpoint(out)
+        cfg = _resume_config(cfg, out, meta, explicit)
+    world = world_for(cfg, out if resume else None)
+    estimate_memory(cfg, world)
+    if resume:
+        _restore_checked(cfg, state, meta, world, out)
+    # Everything checked: take the directory's lock (held for the run's life), then check again
+    # under it, since another process may have changed the directory in between.
+    lock = _lock_dir(out)
+    res = None
+    try:
+        res = _evolve_locked(cfg, out, resume, force, progress, log, explicit, world)
+        if keep_lock:
+            res.lock = lock
+        return res
+    finally:
+        if res is None or not keep_lock:
+            rundir_lock.release(lock)
+
+
+def _lock_dir(out: Path):
+    """Create the run directory if needed and take its lock (UserError naming a live holder)."""
+    if not out.is_dir():
+        try:
+            out.mkdir(parents=True, exist_ok=True)
+        except OSError as e:
+            raise UserError(f"output directory {out} cannot be created ({e.strerror})") from None
+    return rundir_lock.acquire(out)
+
+
+def _evolve_locked(cfg: Config, out: Path, resume: bool, force: bool, progress: bool, log,
+                   explicit: dict | None, world: World) -> RunResult:
+    check_dir(out, resume, force)
     stored_generations = None
     if resume:
         state, meta = load_checkpoint(out)
         cfg = _resume_config(cfg, out, meta, explicit)
         stored_generations = config_mod.read_toml(out / "config.toml").get("run", {}).get("generations")
-    world = world_for(cfg, out if resume else None)
-    estimate_memory(cfg, world)
-    if resume:
         opt = _restore_checked(cfg, state, meta, world, out)
         history, best = _resume_records(meta, out, opt.generation)
     else:

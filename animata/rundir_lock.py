@@ -34,6 +34,13 @@ LOCK_NAME = "run.lock"
 class Handle:
     path: Path
     fd: int | None
+    key: str = ""
+
+
+# this process's locks: realpath of the directory -> [handle, depth]. A second acquire of a
+# directory this process already holds nests (evolve's final render runs under evolve's lock):
+# flock is per open file, so a second descriptor of our own would be refused.
+_HELD: dict[str, list] = {}
 
 
 def _read(fd: int) -> dict | None:
@@ -73,10 +80,22 @@ def acquire(run_dir: str | Path, command: str | None = None) -> Handle:
     """Take the run directory's lock (creating the file); UserError if a live process holds it."""
     d = Path(run_dir)
     path = d / LOCK_NAME
+    key = os.path.realpath(d)
+    if key in _HELD:
+        _HELD[key][1] += 1
+        return Handle(path, None, key)
     try:
         fd = os.open(path, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o666)
     except OSError as e:
-        raise UserError(f"cannot lock run directory {d} ({e.strerror})") from None
+        import errno
+        if e.errno not in (errno.EROFS, errno.EACCES, errno.EPERM):
+            raise UserError(f"cannot lock run directory {d} ({e.strerror})") from None
+        # a folder nobody can write to (read-only mount, no permission): nobody can change it
+        # either, so a reader (render to elsewhere) goes on with what locks there are
+        try:
+            fd = os.open(path, os.O_RDONLY | os.O_CLOEXEC)
+        except OSError:
+            return Handle(path, None, "")
     for attempt in range(5):  # a holder() probe holds a shared lock for microseconds: retry briefly
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
@@ -96,16 +115,30 @@ def acquire(run_dir: str | Path, command: str | None = None) -> Handle:
         os.pwrite(fd, data, 0)
         os.fsync(fd)
     except OSError as e:
-        os.close(fd)
-        raise UserError(f"cannot lock run directory {d} ({e.strerror})") from None
-    return Handle(path, fd)
+        import errno
+        if e.errno not in (errno.EBADF, errno.EINVAL, errno.EROFS):  # EBADF: opened read-only above
+            os.close(fd)
+            raise UserError(f"cannot lock run directory {d} ({e.strerror})") from None
+    h = Handle(path, fd, key)
+    _HELD[key] = [h, 1]
+    return h
 
 
 def release(handle: Handle | None) -> None:
     """Give the lock back. The file stays (unlinking it could race with a process taking it)."""
-    if handle is None or handle.fd is None:
+    if handle is None:
         return
-    fd, handle.fd = handle.fd, None
+    held = _HELD.get(handle.key)
+    if held is None:
+        return
+    held[1] -= 1
+    if held[1] > 0:
+        return
+    del _HELD[handle.key]
+    top = held[0]
+    fd, top.fd = top.fd, None
+    if fd is None:
+        return
     try:
         os.ftruncate(fd, 0)  # no live holder: nothing to describe
     except OSError:

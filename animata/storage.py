@@ -11,6 +11,7 @@ npz matches no checksum, or whose json is not ours, is refused with one line (Us
 """
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import io
 import json
@@ -63,6 +64,28 @@ def atomic_write(path: Path, data: bytes) -> None:
 
 def atomic_write_text(path: Path, text: str) -> None:
     atomic_write(path, text.encode())
+
+
+@contextlib.contextmanager
+def atomic_path(path: Path):
+    """For writers that need a file name (ffmpeg, savefig): yield a temporary path in the target's
+    folder, ending in the target's suffix (tools pick the format by it); when the block completes,
+    fsync it and rename it over `path`; on any exception (Ctrl-C included) remove it, so the old
+    `path` stays as it was."""
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp" + path.suffix, dir=path.parent)
+    tmp = Path(tmp)
+    try:
+        os.fchmod(fd, _MODE)
+        os.close(fd)
+        yield tmp
+        with open(tmp, "rb+") as f:
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    _fsync_dir(path.parent)
 
 
 def _jsonable(v):

@@ -69,6 +69,8 @@ def run(args) -> int:
     from animata.world import scenario as scenario_mod
     if args.resume and args.force:
         raise UserError("--resume and --force contradict each other; choose one")
+    if args.out is not None and not args.out.strip():
+        raise UserError("--out is empty; give the run directory (default: runs/SCENARIO)")
     defaults = None
     if not args.resume:  # a resumed run uses its own copy of a scenario file and its stored config
         defaults = scenario_mod.load(args.scenario).config  # unknown scenario: refused before anything is written
@@ -87,14 +89,18 @@ def run(args) -> int:
         from animata.creature.loader import load_creature
         load_creature(cfg.run.creature)  # malformed creature: refuse before anything is written
     out = Path(args.out or f"runs/{Path(args.scenario).stem}")
+    from animata import rundir_lock
     from animata.run import evolve
     res = evolve(cfg, out, resume=args.resume, force=args.force, progress=not args.no_progress,
-                 log=lambda s: print(s, file=sys.stderr), explicit=explicit)
-    print(f"best fitness {res.best_fitness:.6g} after {res.generations} generations -> {out}")
-    if res.interrupted:
-        import signal
-        return 128 + int(getattr(signal, res.interrupted, signal.SIGINT))  # 130 SIGINT, 143 SIGTERM
-    if not args.no_render:
-        from animata.cli.render import render_run
-        return render_run(out, pattern=0, force=True, progress=not args.no_progress)
-    return 0
+                 log=lambda s: print(s, file=sys.stderr), explicit=explicit, keep_lock=True)
+    try:  # the final render runs under the run's lock too
+        print(f"best fitness {res.best_fitness:.6g} after {res.generations} generations -> {out}")
+        if res.interrupted:
+            import signal
+            return 128 + int(getattr(signal, res.interrupted, signal.SIGINT))  # 130 SIGINT, 143 SIGTERM
+        if not args.no_render:
+            from animata.cli.render import render_run
+            return render_run(out, pattern=0, force=True, progress=not args.no_progress)
+        return 0
+    finally:
+        rundir_lock.release(res.lock)

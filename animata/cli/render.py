@@ -31,28 +31,62 @@ def run(args) -> int:
     run_dir = Path(args.dir)
     if not run_dir.is_dir():
         raise UserError(f"{run_dir} is not a run directory")
+    from animata.replay import load_run
+    cfg, _ = load_run(run_dir)  # not a run: refused before anything else
     # absolute paths: render_products reads relative ones as relative to the run directory
     paths = {k: (Path(getattr(args, k)).resolve() if getattr(args, k) is not None else run_dir.resolve() / v)
              for k, v in DEFAULTS.items()}
     if args.no_video:
         paths["video"] = None
-    existing = [str(p) for k, p in paths.items() if p is not None and
-                (p.is_file() if k != "plots" else p.is_dir() and any(p.glob("*.png")))]
-    if existing and not args.force:
-        raise UserError(f"refusing to overwrite {', '.join(existing)} (use --force)")
+    wanted = {k: p for k, p in paths.items() if p is not None}
+    for k, p in wanted.items():
+        _check_writable(p if k == "plots" else p.parent, p)
+    from animata.render import integrity
+    from animata.render.video import expected_frames
+    history = run_dir / "history.csv"
+    plot_names = ["joint_angles", "cpg", "trajectory", "footfall"] + (["fitness"] if history.is_file() else [])
+    frames = expected_frames(cfg.episode.steps + 1, cfg.episode.control_hz)
+    done = {k for k, p in wanted.items()
+            if integrity.complete(k, p, video_frames=frames, plot_names=plot_names)}
+    if not args.force and done:
+        if done == set(wanted):
+            raise UserError(f"refusing to overwrite {', '.join(str(wanted[k]) for k in wanted)} (use --force)")
+        # an interrupted render: what is complete is kept, the rest (missing or incomplete) is made
+        for k in done:
+            print(f"{k:>6}: kept {wanted[k]} (complete; --force to redo it)")
+            paths[k] = None
+    from animata import rundir_lock
     from animata.render.products import render_products
     from animata.replay import replay_run
 
-    model, traj = replay_run(run_dir, args.pattern)
-    history = run_dir / "history.csv"
-    res = render_products(model, traj, run_dir, video=paths["video"], html=paths["html"], gltf=paths["gltf"],
-                          plots=paths["plots"], history_csv=history if history.is_file() else None,
-                          progress=not args.quiet)
+    lock = rundir_lock.acquire(run_dir)
+    try:
+        model, traj = replay_run(run_dir, args.pattern)
+        res = render_products(model, traj, run_dir, video=paths["video"], html=paths["html"], gltf=paths["gltf"],
+                              plots=paths["plots"], history_csv=history if history.is_file() else None,
+                              progress=not args.quiet)
+    finally:
+        rundir_lock.release(lock)
     failed = [k for k, v in res.items() if isinstance(v, str) and v.startswith("error:")]
     for k, v in res.items():
         if isinstance(v, str) and not k.startswith("plots/"):
             print(f"{k:>6}: {v}")
     return 1 if failed else 0
+
+
+def _check_writable(folder: Path, target: Path) -> None:
+    """A product's folder must exist or be creatable, and take a new file (UserError, one line)."""
+    from animata.errors import UserError
+    from animata.run import _nearest_existing, _probe_writable
+    if target.exists() and target.is_dir() != (target == folder):
+        raise UserError(f"cannot write {target}: it exists and is {'a directory' if target.is_dir() else 'a file'}")
+    near = _nearest_existing(folder)
+    if not near.is_dir():
+        raise UserError(f"cannot write {target}: {near} is not a directory")
+    try:
+        _probe_writable(near)
+    except OSError as e:
+        raise UserError(f"cannot write {target}: {near} is not writable ({e.strerror})") from None
 
 
 def render_run(run_dir: Path, pattern: int = 0, force: bool = False, progress: bool = True) -> int:

@@ -349,5 +349,6 @@ def write_glb(model, traj, path: str | Path) -> dict:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     data = glb_bytes(model, traj)
-    path.write_bytes(data)
+    from animata.storage import atomic_write
+    atomic_write(path, data)
     return {"path": str(path), "bytes": len(data), "frames": len(traj.time), "fps": traj.fps}

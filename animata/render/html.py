@@ -78,5 +78,6 @@ def write_html(model, traj, path: str | Path, glb: bytes | None = None) -> dict:
     text = viewer_html(model, traj, glb)
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(text, encoding="utf-8")
+    from animata.storage import atomic_write
+    atomic_write(path, text.encode("utf-8"))
     return {"path": str(path), "bytes": len(text.encode("utf-8"))}

@@ -34,8 +34,13 @@ def _figure(nrows: int = 1, **kw):
 
 
 def _save(fig, path: Path) -> Path:
+    import io
+
+    from animata.storage import atomic_write
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=DPI)
+    buf = io.BytesIO()  # rendered in memory, then written atomically: never half a PNG
+    fig.savefig(buf, format=path.suffix.lstrip(".") or "png", dpi=DPI)
+    atomic_write(path, buf.getvalue())
     return path
 
 

@@ -54,7 +54,8 @@ def render_products(model, traj, out_dir: Path, *, video: Path | None, html: Pat
             glb["bytes"] = glb_bytes(model, traj)
             if gltf is not None:
                 gltf.parent.mkdir(parents=True, exist_ok=True)
-                gltf.write_bytes(glb["bytes"])
+                from animata.storage import atomic_write
+                atomic_write(gltf, glb["bytes"])
                 return str(gltf)
             return "in memory"
 

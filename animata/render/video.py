@@ -216,33 +216,37 @@ def _render_in_process(model, traj, path: Path, width: int, height: int, max_fps
     fps_out = traj.fps / stride
     t0 = time.perf_counter()
     path.parent.mkdir(parents=True, exist_ok=True)
-    # Frames stream into ffmpeg (no whole video in memory). quality 6 -> libx264 -crf 20; sizes are
-    # even, so macro_block_size=2 never rescales.
-    writer = imageio_ffmpeg.write_frames(str(path), (width, height), fps=fps_out, codec="libx264", quality=6,
-                                         pix_fmt_out="yuv420p", macro_block_size=2, ffmpeg_log_level="error",
-                                         output_params=["-movflags", "+faststart"])
-    writer.send(None)
-    renderer = mujoco.Renderer(m, height, width, max_geom=max(10000, m.ngeom * 2 + 100))
-    n = 0
-    try:
-        for i in tqdm(idx, desc="video", unit="frame", disable=not progress, file=sys.stderr, leave=False):
-            d.qpos[:] = traj.qpos[i]
-            mujoco.mj_forward(m, d)
-            cam.lookat[:] = look[i]
-            renderer.update_scene(d, camera=cam, scene_option=opt)
-            _decorate(renderer.scene, mujoco, traj.xpos[i, root], lights, L, water_z, far)
-            if grid is not None:
-                _add_grid(renderer.scene, mujoco, traj.xpos[i, root], grid[0], grid[1], L)
-            if m.nlight == 0:
-                _add_sun(renderer.scene, mujoco, traj.xpos[i, root])
-            px = renderer.render()
-            lines = [s for s in (head, "   ".join(s for s in (fit, spd) if s),
-                                 f"t = {traj.time[i] - traj.time[0]:6.2f} s") if s]
-            writer.send(np.ascontiguousarray(_caption(px, lines, font)))
-            n += 1
-    finally:
-        renderer.close()
-        writer.close()
+    from animata.storage import atomic_path
+    # ffmpeg writes a temporary file beside the target, renamed over it once complete: an
+    # interrupted or failed render leaves the previous video as it was
+    with atomic_path(path) as tmp:
+        # Frames stream into ffmpeg (no whole video in memory). quality 6 -> libx264 -crf 20; sizes are
+        # even, so macro_block_size=2 never rescales.
+        writer = imageio_ffmpeg.write_frames(str(tmp), (width, height), fps=fps_out, codec="libx264", quality=6,
+                                             pix_fmt_out="yuv420p", macro_block_size=2, ffmpeg_log_level="error",
+                                             output_params=["-movflags", "+faststart"])
+        writer.send(None)
+        renderer = mujoco.Renderer(m, height, width, max_geom=max(10000, m.ngeom * 2 + 100))
+        n = 0
+        try:
+            for i in tqdm(idx, desc="video", unit="frame", disable=not progress, file=sys.stderr, leave=False):
+                d.qpos[:] = traj.qpos[i]
+                mujoco.mj_forward(m, d)
+                cam.lookat[:] = look[i]
+                renderer.update_scene(d, camera=cam, scene_option=opt)
+                _decorate(renderer.scene, mujoco, traj.xpos[i, root], lights, L, water_z, far)
+                if grid is not None:
+                    _add_grid(renderer.scene, mujoco, traj.xpos[i, root], grid[0], grid[1], L)
+                if m.nlight == 0:
+                    _add_sun(renderer.scene, mujoco, traj.xpos[i, root])
+                px = renderer.render()
+                lines = [s for s in (head, "   ".join(s for s in (fit, spd) if s),
+                                     f"t = {traj.time[i] - traj.time[0]:6.2f} s") if s]
+                writer.send(np.ascontiguousarray(_caption(px, lines, font)))
+                n += 1
+        finally:
+            renderer.close()
+            writer.close()
     return {"path": str(path), "frames": n, "fps": fps_out, "width": width, "height": height,
             "seconds": round(time.perf_counter() - t0, 2), "backend": gl.in_process_backend()}
 
@@ -263,14 +267,25 @@ def render_video(model, traj, path: str | Path, *, width: int = 640, height: int
         mjb, npz = Path(tmp) / "world.mjb", Path(tmp) / "traj.npz"
         mujoco.mj_saveModel(model, str(mjb), None)
         traj.save(npz)
-        cmd = [sys.executable, "-m", "animata.render.video", str(mjb), str(npz), str(path),
-               "--width", str(width), "--height", str(height), "--max-fps", str(max_fps)]
-        if not progress:
-            cmd.append("--quiet")
-        p = subprocess.run(cmd, env=env, stdout=subprocess.PIPE, text=True)
-        if p.returncode != 0:
-            raise RuntimeError(f"video child process failed with exit code {p.returncode}")
-        return json.loads(p.stdout.strip().splitlines()[-1])
+        from animata.storage import atomic_path
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with atomic_path(path) as tmp_out:
+            res = _child(mjb, npz, tmp_out, env, width, height, max_fps, progress)
+        res["path"] = str(path)
+        return res
+
+
+def _child(mjb: Path, npz: Path, out: Path, env: dict, width: int, height: int, max_fps: float,
+           progress: bool) -> dict:
+    """Render in a child interpreter (one that can bind headless GL) into `out`."""
+    cmd = [sys.executable, "-m", "animata.render.video", str(mjb), str(npz), str(out),
+           "--width", str(width), "--height", str(height), "--max-fps", str(max_fps)]
+    if not progress:
+        cmd.append("--quiet")
+    p = subprocess.run(cmd, env=env, stdout=subprocess.PIPE, text=True)
+    if p.returncode != 0:
+        raise RuntimeError(f"video child process failed with exit code {p.returncode}")
+    return json.loads(p.stdout.strip().splitlines()[-1])
 
 
 def _main(argv=None) -> int:

@@ -170,11 +170,20 @@ def _history_text(rows: list[dict]) -> str:
     return buf.getvalue()
 
 
+class _Stop(BaseException):
+    """Raised by the first SIGINT/SIGTERM while a generation is being evaluated: the generation is
+    abandoned at once (within a control period); nothing of it has been written."""
+
+
 class _Interrupt:
-    """Turn SIGINT/SIGTERM into a flag checked between generations (writes are never cut)."""
+    """SIGINT/SIGTERM during the evaluation of a generation stop it at once (`_Stop`, raised in
+    the main thread when the current control period's physics returns); during the writes that
+    follow a generation they set a flag checked once the writes are done (writes are never cut)."""
 
     def __init__(self):
         self.hit = None
+        self.stoppable = False
+        self.cut = False  # True when a generation was abandoned
 
     def __enter__(self):
         self.old = {s: signal.signal(s, self._handle) for s in (signal.SIGINT, signal.SIGTERM)}
@@ -184,11 +193,33 @@ class _Interrupt:
         if self.hit is not None:  # second Ctrl-C: stop now (the last checkpoint stays valid)
             raise KeyboardInterrupt
         self.hit = signal.Signals(signum).name
+        if self.stoppable:
+            self.stoppable = False
+            self.cut = True
+            raise _Stop
 
     def __exit__(self, *exc):
         for s, h in self.old.items():
             signal.signal(s, h)
         return False
+
+
+def _saved_generations(out: Path) -> int:
+    """Generations the checkpoint on disk holds (0 when there is none or it does not load)."""
+    try:
+        return int(load_checkpoint(out)[1]["generation"])
+    except (UserError, KeyError, TypeError, ValueError, OSError):
+        return 0
+
+
+def _interrupted_message(sig: str, generations: int, cut: bool, resume_cmd: str) -> str:
+    """What an interrupted run has on disk, truthfully: the completed generations, or nothing."""
+    lost = f"generation {generations} was cut short and is lost; " if cut else ""
+    if generations == 0:
+        return (f"interrupted by {sig} before the first generation completed; {lost}nothing was saved "
+                "(no checkpoint): start again with --force")
+    return (f"interrupted by {sig} after generation {generations}: generations 0-{generations - 1} are "
+            f"saved and the checkpoint is valid; {lost}Resume with: {resume_cmd}")
 
 
 @dataclass
@@ -367,7 +398,11 @@ def _evolve_locked(cfg: Config, out: Path, resume: bool, force: bool, progress: 
             while opt.generation < cfg.run.generations:
                 t0 = time.perf_counter()
                 genomes = opt.ask().copy()
-                res = evaluator.evaluate(genomes)
+                intr.stoppable = True
+                try:
+                    res = evaluator.evaluate(genomes)
+                finally:
+                    intr.stoppable = False
                 opt.tell(res.fitness)
                 secs = time.perf_counter() - t0
                 g = opt.generation - 1
@@ -404,16 +439,18 @@ def _evolve_locked(cfg: Config, out: Path, resume: bool, force: bool, progress: 
                 if intr.hit:
                     interrupted = intr.hit
                     break
-    except KeyboardInterrupt:
+    except (KeyboardInterrupt, _Stop):
         interrupted = (intr.hit if intr is not None else None) or "SIGINT"
     finally:
         if bar is not None:
             bar.close()
         evaluator.close()
-    if interrupted:
-        log(f"interrupted by {interrupted} after generation {opt.generation}; checkpoint is valid. "
-            f"Resume with: {resume_command(cfg, out, stored_generations)}")
-    return RunResult(out, opt.generation, opt.best_fitness, interrupted)
+    done = opt.generation
+    if interrupted:  # what is on disk, read back: the truth even after a second Ctrl-C mid-write
+        done = _saved_generations(out)
+        log(_interrupted_message(interrupted, done, bool(intr is not None and intr.cut),
+                                 resume_command(cfg, out, stored_generations)))
+    return RunResult(out, done, opt.best_fitness, interrupted)
 
 
 def _config_sha(cfg: Config) -> str:

@@ -94,7 +94,10 @@ def run(args) -> int:
     res = evolve(cfg, out, resume=args.resume, force=args.force, progress=not args.no_progress,
                  log=lambda s: print(s, file=sys.stderr), explicit=explicit, keep_lock=True)
     try:  # the final render runs under the run's lock too
-        print(f"best fitness {res.best_fitness:.6g} after {res.generations} generations -> {out}")
+        if res.generations:
+            print(f"best fitness {res.best_fitness:.6g} after {res.generations} generations -> {out}")
+        else:
+            print(f"no generation completed -> {out}")
         if res.interrupted:
             import signal
             return 128 + int(getattr(signal, res.interrupted, signal.SIGINT))  # 130 SIGINT, 143 SIGTERM

@@ -144,13 +144,18 @@ def load_creature(path: str | None = None) -> CreatureInfo:
                     and model.actuator_dyntype[a] == mujoco.mjtDyn.mjDYN_NONE
                     and model.actuator_gaintype[a] == mujoco.mjtGain.mjGAIN_FIXED
                     and model.actuator_biastype[a] == mujoco.mjtBias.mjBIAS_NONE)
-        if not is_motor:
-            continue
-        j = int(model.actuator_trnid[a, 0])
-        if model.jnt_type[j] != mujoco.mjtJoint.mjJNT_HINGE:
-            continue
         aname = name(mujoco.mjtObj.mjOBJ_ACTUATOR, a)
         label = aname or f"#{a}"
+        # an actuator the CPG does not drive would hold ctrl 0 for the whole run: refused, not skipped
+        if not is_motor:
+            raise UserError(f"{where}: actuator '{label}' is not a <motor> on a joint (a position, velocity, "
+                            "tendon or general actuator); animata drives only <motor> actuators on hinge joints")
+        j = int(model.actuator_trnid[a, 0])
+        if model.jnt_type[j] != mujoco.mjtJoint.mjJNT_HINGE:
+            kind = {int(mujoco.mjtJoint.mjJNT_SLIDE): "slide", int(mujoco.mjtJoint.mjJNT_BALL): "ball",
+                    int(mujoco.mjtJoint.mjJNT_FREE): "free"}.get(int(model.jnt_type[j]), "non-hinge")
+            raise UserError(f"{where}: motor '{label}' is on the {kind} joint "
+                            f"'{name(mujoco.mjtObj.mjOBJ_JOINT, j)}'; animata drives motors on hinge joints only")
         rng = model.actuator_ctrlrange[a]
         if not model.actuator_ctrllimited[a] or not np.allclose(rng, [-1.0, 1.0]):
             shown = f"[{rng[0]:g}, {rng[1]:g}]" if model.actuator_ctrllimited[a] else "unlimited"
@@ -195,9 +200,34 @@ def load_creature(path: str | None = None) -> CreatureInfo:
     )
 
 
+_WARNED: set = set()
+
+
+def _without_option(xml: str) -> str:
+    """The MJCF text without its <option> elements (the world sets the physics options)."""
+    root = ET.fromstring(xml)
+    for el in root.findall("option"):
+        root.remove(el)
+    return ET.tostring(root, encoding="unicode")
+
+
 def creature_spec(info: CreatureInfo) -> mujoco.MjSpec:
-    """A fresh MjSpec of the creature (parsed again from its text; safe to edit or attach)."""
-    return _spec_from(info.xml, info.path)
+    """A fresh MjSpec of the creature (parsed again from its text; safe to edit or attach).
+
+    A creature file's own <option> (timestep, gravity, integrator...) cannot apply: the world
+    sets them from the scenario and the config. It is left out, with one warning per file and
+    process, instead of MuJoCo's "Attach conflict" warning and a Python UserWarning per world."""
+    xml = info.xml
+    if ET.fromstring(xml).find("option") is not None:
+        key = hash(xml)  # the run directory's copy is the same creature: one warning
+        if key not in _WARNED:
+            _WARNED.add(key)
+            import sys
+            print(f"animata: warning: {_where(info.path)}: its <option> is ignored (the scenario and the "
+                  "config set timestep, gravity, integrator and the other physics options)",
+                  file=sys.stderr, flush=True)
+        xml = _without_option(xml)
+    return _spec_from(xml, info.path)
 
 
 def attach_creature(world_spec: mujoco.MjSpec, info: CreatureInfo, prefix: str,

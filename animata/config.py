@@ -144,6 +144,9 @@ def apply(cfg: Config, values: dict, source: str = "config") -> Config:
     return cfg
 
 
+MAX_COUNT = 10**9  # generations, control steps: beyond any run, below every integer limit
+
+
 def validate(cfg: Config) -> Config:
     """Refuse values outside their meaningful range, with the key in the message."""
     def need(cond: bool, msg: str) -> None:
@@ -157,14 +160,20 @@ def validate(cfg: Config) -> Config:
     need(cfg.ga.population >= 2, f"ga.population must be >= 2, got {cfg.ga.population}")
     need(0.0 <= cfg.ga.mutation_rate <= 1.0, f"ga.mutation_rate (P_M) must be in [0, 1], got {cfg.ga.mutation_rate}")
     need(0.0 <= cfg.ga.crossover_rate <= 1.0, f"ga.crossover_rate (P_C) must be in [0, 1], got {cfg.ga.crossover_rate}")
-    need(0 <= cfg.ga.elite < cfg.ga.population, f"ga.elite must be in [0, population), got {cfg.ga.elite}")
+    if cfg.run.optimizer == "cmaes":  # CMA-ES has no elite; pycma needs three samples a generation
+        need(cfg.ga.population >= 3, f"ga.population must be >= 3 for run.optimizer = 'cmaes', got {cfg.ga.population}")
+    else:
+        need(0 <= cfg.ga.elite < cfg.ga.population, f"ga.elite must be in [0, population), got {cfg.ga.elite}")
     need(cfg.ga.tournament >= 1, f"ga.tournament must be >= 1, got {cfg.ga.tournament}")
     need(cfg.ga.init_range > 0, f"ga.init_range must be > 0, got {cfg.ga.init_range}")
     need(cfg.run.generations >= 1, f"run.generations must be >= 1, got {cfg.run.generations}")
+    need(cfg.run.generations <= MAX_COUNT, f"run.generations must be <= {MAX_COUNT}, got {cfg.run.generations}")
     need(cfg.run.workers >= 0, f"run.workers must be >= 0, got {cfg.run.workers}")
     need(cfg.run.optimizer in ("ga", "cmaes"), f"run.optimizer must be 'ga' or 'cmaes', got {cfg.run.optimizer!r}")
     need(cfg.run.engine in ("local", "ray"), f"run.engine must be 'local' or 'ray', got {cfg.run.engine!r}")
     need(cfg.episode.steps >= 1, f"episode.steps must be positive, got {cfg.episode.steps}")
+    need(cfg.episode.steps <= MAX_COUNT, f"episode.steps must be <= {MAX_COUNT} ({MAX_COUNT / 60 / 86400:.0f} days "
+         f"at 60 Hz), got {cfg.episode.steps}")
     need(cfg.episode.control_hz > 0, f"episode.control_hz must be positive, got {cfg.episode.control_hz}")
     need(cfg.episode.max_speed > 0, f"episode.max_speed must be > 0, got {cfg.episode.max_speed}")
     need(cfg.episode.substeps >= 0, f"episode.substeps must be >= 0, got {cfg.episode.substeps}")
@@ -182,6 +191,11 @@ def validate(cfg: Config) -> Config:
     need(cfg.sensors.omega_max > 0, f"sensors.omega_max must be > 0, got {cfg.sensors.omega_max}")
     need(cfg.cmaes.sigma0 > 0, f"cmaes.sigma0 must be > 0, got {cfg.cmaes.sigma0}")
     need(cfg.cmaes.diagonal in ("auto", "true", "false"), "cmaes.diagonal must be auto, true or false")
+    for sec in dataclasses.fields(cfg):  # what config.toml can hold: TOML integers are 64-bit
+        for f in dataclasses.fields(getattr(cfg, sec.name)):
+            v = getattr(getattr(cfg, sec.name), f.name)
+            need(not isinstance(v, int) or isinstance(v, bool) or -2**63 <= v < 2**63,
+                 f"{sec.name}.{f.name} must be below 2^63 (a TOML integer), got {v}")
     return cfg
 
 

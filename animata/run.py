@@ -536,6 +536,11 @@ def estimate_memory(cfg: Config, world: World, limit_fraction: float = 0.8) -> i
     est = sum(parts.values())
     avail = available_memory()
     if avail is not None and est > limit_fraction * avail:
+        if parts["threads"] >= max(parts["simulations"], parts["controller"], parts["optimizer"]):
+            threads = cfg.run.workers or (os.cpu_count() or 1)
+            raise UserError(f"run would need about {est / 2**30:.1f} GiB, most of it for {threads} physics threads "
+                            f"(one MuJoCo workspace each), but only {avail / 2**30:.1f} GiB is available; "
+                            f"reduce run.workers (--workers; this machine has {os.cpu_count()} cores)")
         raise UserError(f"run would need about {est / 2**30:.1f} GiB for {nsim} simulations "
                         f"({cfg.ga.population} individuals x {len(world.scenario.patterns)} patterns) but only "
                         f"{avail / 2**30:.1f} GiB is available; reduce ga.population or the creature/scenario size")

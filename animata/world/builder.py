@@ -14,6 +14,7 @@ import numpy as np
 
 from animata.creature import physics
 from animata.creature.loader import CreatureInfo, attach_creature
+from animata.errors import UserError
 from animata.world.scenario import Scenario, Solid
 
 _SHAPES = {"box": mujoco.mjtGeom.mjGEOM_BOX, "cylinder": mujoco.mjtGeom.mjGEOM_CYLINDER,
@@ -119,6 +120,9 @@ def _add_solid(body, s: Solid, name: str, rgba, friction: float):
     return g
 
 
+FLOOR_TOLERANCE_M = 0.005  # a start this far into the floor is a contact, not an error
+
+
 def build_world(scenario: Scenario, creature: CreatureInfo, substeps: int = 0, integrator: str = "",
                 control_hz: float = 60.0) -> World:
     substeps = substeps or physics.DEFAULT_SUBSTEPS
@@ -195,4 +199,15 @@ def build_world(scenario: Scenario, creature: CreatureInfo, substeps: int = 0, i
     )
     for arr in (world.actuators, world.sensor_sites, world.creature_bodies):
         assert (arr >= 0).all(), "creature element lost its name while attaching"
+    if scenario.floor:  # a creature starting inside the floor is shot out of it or stuck: refused
+        root_z = float(model.qpos0[root_qpos[0] + 2])
+        for i, pat in enumerate(scenario.patterns):
+            z = root_z if pat.start_z is None else pat.start_z
+            bottom = z - root_z + creature.bottom_z_m
+            if bottom < -FLOOR_TOLERANCE_M:
+                how = (f"its start_z = {pat.start_z:g}" if pat.start_z is not None
+                       else f"the creature file's root height ({root_z:g} m)")
+                raise UserError(f"{scenario.source or scenario.name}: pattern {i} ({pat.name}) starts the creature "
+                                f"below the floor: {how} puts its lowest point at z = {bottom:.3g} m "
+                                "(the floor is z = 0); raise start_z")
     return world

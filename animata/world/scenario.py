@@ -151,6 +151,9 @@ def parse(data: dict, src: str) -> Scenario:
     for k in ("gravity", "air_density", "air_viscosity", "floor_friction", "floor_size"):
         if k in w:
             setattr(sc, k, _num(w[k], f"world.{k}", src))
+    if sc.gravity < 0:
+        raise UserError(f"{src}: 'world.gravity' is the downward acceleration (m/s^2, 9.81 on Earth) and "
+                        f"must be >= 0, got {sc.gravity:g}")
     if sc.air_density < 0 or sc.air_viscosity < 0 or sc.floor_friction < 0 or sc.floor_size <= 0:
         raise UserError(f"{src}: world densities, viscosity and friction must be >= 0 and floor_size > 0")
     if "floor" in w:
@@ -159,6 +162,9 @@ def parse(data: dict, src: str) -> Scenario:
         sc.floor = w["floor"]
     if "water_surface" in w:
         sc.water_surface = _num(w["water_surface"], "world.water_surface", src)
+        if sc.floor and sc.water_surface <= 0:
+            raise UserError(f"{src}: 'world.water_surface' = {sc.water_surface:g} is not above the floor "
+                            "(z = 0): there would be no water; raise it or drop it")
     sc.terrain = [_solid(t, f"world.terrain[{i}]", src) for i, t in enumerate(w.get("terrain", []))]
     c = data.get("creatures", {})
     _keys(c, _CREATURES, "creatures", src)
@@ -194,6 +200,15 @@ def parse(data: dict, src: str) -> Scenario:
                                    _num(p.get("yaw_deg", 0.0), f"{where}.yaw_deg", src), lights,
                                    None if sz is None else _num(sz, f"{where}.start_z", src)))
     sc.obstacles = [_solid(o, f"obstacles[{i}]", src) for i, o in enumerate(data.get("obstacles", []))]
+    counts = [len(sc.all_lights(i)) for i in range(len(sc.patterns))]
+    for i, n in enumerate(counts):
+        if n == 0:
+            raise UserError(f"{src}: 'patterns[{i}]' has no lights (and the scenario no obstacle lights): its "
+                            "fitness term L (eq. 12) would be 0 for every individual; give it "
+                            "lights = [{ pos = [x, y, z], brightness = 1.0 }]")
+        if n != counts[0]:
+            raise UserError(f"{src}: every pattern needs the same number of lights (the simulations of a "
+                            f"generation run as one batch): 'patterns[{i}]' has {n}, 'patterns[0]' has {counts[0]}")
     cfg = data.get("config", {})
     if not isinstance(cfg, dict) or not all(isinstance(v, dict) for v in cfg.values()):
         raise UserError(f"{src}: 'config' must hold tables like [config.ann] (config sections)")

@@ -103,8 +103,32 @@ def simulate_genome(world: World, cfg, genome: np.ndarray, pattern: int, steps: 
                  "creature_mass_kg": world.creature.mass_kg, "dof_joints": world.creature.dof_joints,
                  "feet": world.creature.feet, "water_surface_z": world.scenario.water_surface,
                  "pattern_fitness": float((res.V * res.L).sum()), "V": float(res.V.sum()),
-                 "L": float(res.L.sum()), "unstable": bool(res.unstable[0])})
+                 "L": float(res.L.sum()),
+                 # any MuJoCo warning, or a genome that is not finite (NaN weights): never a valid replay
+                 "unstable": bool(res.unstable[0]) or not bool(np.isfinite(np.asarray(genome, float)).all())})
     return rec.trajectory(lights, info), res
+
+
+def replay_memory(world: World, steps: int) -> int:
+    """Bytes a recorded replay of `steps` control steps needs: the Recorder keeps one frame per
+    step (qpos, body poses, controls, CPG, angles, sensors, contacts) as small arrays in lists,
+    then copies them into the Trajectory (factor 2), plus numpy's per-array overhead."""
+    m = world.model
+    n = world.n_creatures
+    floats = (m.nq + m.nbody * 7 + m.nu + 2 * n * world.n_dof + n * world.n_sensors * 3
+              + n * world.feet.shape[1] + 2 * n)
+    return (steps + 1) * (2 * 8 * floats + 10 * 112)
+
+
+def check_replay_memory(world: World, steps: int, limit_fraction: float = 0.8) -> int:
+    """Refuse up front a replay whose recording would not fit in memory (UserError); the estimate."""
+    from animata.run import available_memory
+    est = replay_memory(world, steps)
+    avail = available_memory()
+    if avail is not None and est > limit_fraction * avail:
+        raise UserError(f"recording {steps} steps would need about {est / 2**30:.1f} GiB but only "
+                        f"{avail / 2**30:.1f} GiB is available; use fewer --steps")
+    return est
 
 
 def load_run(run_dir: Path):
@@ -129,6 +153,7 @@ def replay_run(run_dir: Path, pattern: int = 0) -> tuple[mujoco.MjModel, Traject
     n = len(world.scenario.patterns)
     if not 0 <= pattern < n:
         raise UserError(f"--pattern must be in [0, {n - 1}] for scenario {world.scenario.name}, got {pattern}")
+    check_replay_memory(world, cfg.episode.steps)
     meta = {"generation": best["generation"], "fitness": best["fitness"], "optimizer": best.get("optimizer", "ga"),
             "run_dir": str(run_dir)}
     traj, _ = simulate_genome(world, cfg, best["genome"], pattern, meta=meta)

@@ -35,12 +35,22 @@ class Trajectory:
     def fps(self) -> float:
         return float(self.meta.get("fps", 60.0))
 
-    def save(self, path: str | Path) -> None:
+    def save(self, path: str | Path) -> Path:
+        """Write the npz atomically (temp file + rename; ".npz" is added as numpy would); returns the path."""
+        import io
+
+        from animata.storage import atomic_write
         arrays = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)
                   if isinstance(getattr(self, f.name), np.ndarray)}
-        np.savez_compressed(path, **arrays,
+        buf = io.BytesIO()
+        np.savez_compressed(buf, **arrays,
                             lights=np.frombuffer(json.dumps(self.lights).encode(), dtype=np.uint8),
                             meta=np.frombuffer(json.dumps(self.meta).encode(), dtype=np.uint8))
+        path = Path(path)
+        if path.suffix != ".npz":
+            path = path.with_name(path.name + ".npz")
+        atomic_write(path, buf.getvalue())
+        return path
 
     @classmethod
     def load(cls, path: str | Path) -> "Trajectory":

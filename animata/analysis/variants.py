@@ -27,6 +27,14 @@ class _ZeroOptical(Simulator):
         return reading, pos, axis
 
 
+def _stored(best: dict, pattern: int):
+    """The run's own record of this pattern's fitness (best.json / generation0.json), if any."""
+    try:
+        return float(best["pattern_fitness"][pattern])
+    except (KeyError, IndexError, TypeError, ValueError):
+        return None
+
+
 def replay_variant(run_dir: Path, pattern: int = 0, scenario: str | None = None, zero_optical: bool = False,
                    blind_to_others: bool = False, steps: int | None = None, genome: str = "best"):
     """(model, Trajectory, world) of the run's best genome (or the best of generation 0 with
@@ -51,10 +59,12 @@ def replay_variant(run_dir: Path, pattern: int = 0, scenario: str | None = None,
     n = len(world.scenario.patterns)
     if not 0 <= pattern < n:
         raise UserError(f"--pattern must be in [0, {n - 1}] for scenario {world.scenario.name}, got {pattern}")
+    from animata.replay import check_replay_memory
+    check_replay_memory(world, steps or cfg.episode.steps)
     cls = _ZeroOptical if zero_optical else Simulator
     meta = {"generation": best["generation"], "fitness": best["fitness"], "optimizer": best.get("optimizer", "ga"),
             "run_dir": str(run_dir), "zero_optical": zero_optical, "blind_to_others": blind_to_others,
-            "trained_in": trained_in, "genome": genome}
+            "trained_in": trained_in, "genome": genome, "stored_pattern_fitness": _stored(best, pattern)}
     # the same code path as animata.replay: the fitness run, bit for bit
     traj, _ = simulate_genome(world, cfg, np.asarray(best["genome"], dtype=np.float64), pattern, steps, meta, cls)
     return world.model, traj, world

@@ -18,7 +18,7 @@ def add_parser(sub) -> None:
     p.add_argument("--steps", type=int, help="episode length in control steps (default: the run's)")
     p.add_argument("--genome", choices=["best", "generation0"], default="best",
                    help="which genome to replay: the run's best, or the best of generation 0 (the baseline)")
-    p.add_argument("--skip", type=float, default=1.0, metavar="S",
+    p.add_argument("--skip", type=float, default=None, metavar="S",
                    help="seconds of start-up left out of the gait metrics (default 1)")
     p.add_argument("--save", metavar="NPZ", help="also save the replayed trajectory")
     p.add_argument("--json", action="store_true", help="print JSON")
@@ -37,7 +37,34 @@ def analyze_run(run_dir, pattern: int = 0, scenario: str | None = None, zero_opt
     out = analyze_trajectory(traj, model, skip_s=skip_s)
     out.update({"run_dir": str(run_dir), "trained_in": traj.meta.get("trained_in"),
                 "zero_optical": zero_optical, "blind_to_others": blind_to_others})
+    # the replay's own score of this pattern beside the run's record of it: the same simulation
+    # must give the same number (a mismatch: an edited best.json, another animata or MuJoCo)
+    replay = traj.meta.get("pattern_fitness")
+    stored = traj.meta.get("stored_pattern_fitness")
+    out["replay_pattern_fitness"], out["stored_pattern_fitness"] = replay, stored
+    out["unstable"] = bool(traj.meta.get("unstable"))
+    if scenario or zero_optical or blind_to_others or steps is not None or stored is None:
+        out["fitness_check"] = "not comparable"  # a variant, another length, or no record
+    elif out["unstable"] or replay is None or not math.isclose(replay, stored, rel_tol=1e-9, abs_tol=1e-9):
+        out["fitness_check"] = "mismatch"
+    else:
+        out["fitness_check"] = "match"
     return out
+
+
+def _check_save(p: Path) -> None:
+    """--save: its folder must exist and take a new file; one line otherwise."""
+    from animata.errors import UserError
+    from animata.run import _probe_writable
+    if p.is_dir():
+        raise UserError(f"--save {p}: is a directory; give a file name (e.g. {p / 'replay.npz'})")
+    folder = p.parent if str(p.parent) else Path(".")
+    if not folder.is_dir():
+        raise UserError(f"--save {p}: folder {folder} does not exist")
+    try:
+        _probe_writable(folder)
+    except OSError as e:
+        raise UserError(f"--save {p}: folder {folder} is not writable ({e.strerror})") from None
 
 
 def _clean(x):
@@ -94,6 +121,21 @@ def text_report(r: dict) -> str:
     head = (f"{r['run_dir']}: scenario {r['scenario']}, pattern {r['pattern']} ({r['pattern_name']}),"
             f" generation {r['generation']}, fitness {_f(r['fitness'], '.5g')}")
     lines = [head]
+    check = r.get("fitness_check")
+    if check is not None:
+        line = (f"replay of pattern {r['pattern']}: fitness {_f(r.get('replay_pattern_fitness'), '.5g')}, "
+                f"the run stored {_f(r.get('stored_pattern_fitness'), '.5g')}")
+        if check == "mismatch":
+            line += (" -- MISMATCH: this replay is not the simulation the run scored"
+                     if not r.get("unstable") else "")
+        elif check == "match":
+            line += " (match)"
+        else:
+            line += " (not comparable: a variant or another episode length)"
+        lines.append(line)
+    if r.get("unstable"):
+        lines.append("UNSTABLE: the replay diverged (MuJoCo warned, or the genome is not finite); "
+                     "the numbers below describe a reset simulation, not a gait")
     if r.get("trained_in") and r["trained_in"] != r["scenario"]:
         lines.append(f"(genome trained in {r['trained_in']})")
     if r.get("zero_optical"):
@@ -118,13 +160,27 @@ def text_report(r: dict) -> str:
 
 
 def run(args) -> int:
+    from animata.config import MAX_COUNT
     from animata.errors import UserError
+    from animata.replay import load_run
     if args.steps is not None and args.steps < 10:
         raise UserError(f"--steps must be >= 10, got {args.steps}")
+    if args.steps is not None and args.steps > MAX_COUNT:
+        raise UserError(f"--steps must be <= {MAX_COUNT}, got {args.steps}")
+    if args.skip is not None and (not math.isfinite(args.skip) or args.skip < 0):
+        raise UserError(f"--skip must be a finite number of seconds >= 0, got {args.skip}")
+    cfg, _ = load_run(Path(args.run_dir))
+    steps = args.steps or cfg.episode.steps
+    duration = steps / cfg.episode.control_hz
+    if args.skip is None:  # the default, 1 s, as far as a short episode allows (as before)
+        args.skip = 1.0
+    elif args.skip >= duration:
+        raise UserError(f"--skip {args.skip:g} s leaves nothing to analyse: the episode lasts {duration:g} s "
+                        f"({steps} steps at {cfg.episode.control_hz:g} Hz)")
+    if args.save:
+        _check_save(Path(args.save))
     if args.all_patterns:
-        from animata.replay import load_run
         from animata.world import scenario as scenario_mod
-        cfg, _ = load_run(Path(args.run_dir))
         n = len(scenario_mod.load(args.scenario or cfg.run.scenario).patterns)
         patterns = list(range(n))
     else:

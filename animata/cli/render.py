@@ -62,6 +62,10 @@ def run(args) -> int:
     lock = rundir_lock.acquire(run_dir)
     try:
         model, traj = replay_run(run_dir, args.pattern)
+        if traj.meta.get("unstable"):
+            import sys
+            print(f"animata: warning: the replay of {run_dir} is unstable (MuJoCo warned, or the genome is not "
+                  "finite): the products show a diverged, reset simulation", file=sys.stderr, flush=True)
         res = render_products(model, traj, run_dir, video=paths["video"], html=paths["html"], gltf=paths["gltf"],
                               plots=paths["plots"], history_csv=history if history.is_file() else None,
                               progress=not args.quiet)

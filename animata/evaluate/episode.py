@@ -25,8 +25,11 @@ from animata import fitness as fitness_mod
 from animata import sensors
 from animata.world.builder import World
 
-_UNSTABLE_WARNINGS = [int(mujoco.mjtWarning.mjWARN_BADQACC), int(mujoco.mjtWarning.mjWARN_BADQPOS),
-                      int(mujoco.mjtWarning.mjWARN_BADQVEL)]
+# Any MuJoCo warning in a simulation (bad qpos/qvel/qacc with its automatic reset, bad ctrl,
+# contact or constraint buffers full) makes it unstable. Batch.warning is (nsim, mjNWARNING, 2)
+# of mjWarningStat (lastinfo, number): the count is column 1 (column 0 is the index of the
+# offending DOF, 0 for the first one, which hid a reset at DOF 0).
+_WARNING_COUNT = 1
 
 
 class Part(NamedTuple):
@@ -281,7 +284,7 @@ class Simulator:
                     if t + 1 < steps:
                         fut = pool.submit(physics, 0)
                     account(1, pend1, failed1)
-        unstable |= (b.warning[:, _UNSTABLE_WARNINGS, 0] > 0).any(axis=1)
+        unstable |= (b.warning[:, :, _WARNING_COUNT] > 0).any(axis=1)
         unstable |= ~np.isfinite(self.qpos).all(axis=1)
         if recorder is not None:
             recorder.finish(self, steps)

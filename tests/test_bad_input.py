@@ -77,6 +77,19 @@ def _files(t: Path) -> dict[str, Path]:
     w("two_roots.xml", snake.replace("<worldbody>", '<worldbody>\n    <body name="extra"><geom size="0.1"/></body>'))
     w("bad_ctrlrange.xml", snake.replace('<motor ctrlrange="-1 1"/>', '<motor ctrlrange="-5 5"/>'))
     w("not_compilable.xml", snake.replace('joint="j1_z"', 'joint="no_such_joint"'))
+    w("below_floor_creature.xml", snake.replace('<body name="seg0" childclass="snake" pos="0 0 0.031">',
+                                                '<body name="seg0" childclass="snake" pos="0 0 -0.5">'))
+    w("slide_motor.xml", snake.replace('<joint name="j1_z"', '<joint name="j1_z" type="slide"', 1))
+    w("position_actuator.xml", snake.replace("</actuator>",
+                                             '  <position name="extra" joint="j1_z" ctrlrange="-1 1" kp="1"/>\n  </actuator>'))
+    w("negative_gravity.toml", 'name = "g"\n[world]\ngravity = -9.81\n[[patterns]]\n'
+                               'lights = [{ pos = [1.0, 0.0, 0.1] }]\n')
+    w("below_floor_start.toml", 'name = "low"\n[[patterns]]\nstart_z = -0.5\nlights = [{ pos = [1.0, 0.0, 0.1] }]\n')
+    w("no_lights.toml", 'name = "dark"\n[[patterns]]\nname = "A"\n')
+    w("light_counts.toml", 'name = "n"\n[[patterns]]\nlights = [{ pos = [1.0, 0.0, 0.1] }]\n[[patterns]]\n'
+                           'lights = [{ pos = [1.0, 0.0, 0.1] }, { pos = [2.0, 0.0, 0.1] }]\n')
+    w("water_below_floor.toml", 'name = "w"\n[world]\nwater_surface = -1.0\n[[patterns]]\n'
+                                'lights = [{ pos = [1.0, 0.0, 0.1] }]\n')
     w("regular_file", "not a directory\n")
     (t / "half-run").mkdir()
     (t / "half-run" / "config.toml").write_text("")  # killed before its first checkpoint
@@ -150,6 +163,34 @@ def cases(t: Path, run: Path) -> list[tuple[str, list, str]]:
                                                   "--resume", "--no-render", "--no-progress"],
          "ga.population = 6 differs from the run's 4"),
         ("population too large for memory", [*ev, "--population", str(10**7), *force], "GiB is available"),
+        ("steps beyond any episode (2^70)", [*ev, "--steps", str(2**70), *force], "episode.steps must be <= 1000000000"),
+        ("integer beyond TOML's 64 bits", [*ev, "--set", f"ga.tournament={2**70}", *force], "must be below 2^63"),
+        ("more physics threads than memory allows", [*ev, "--workers", "1000000", *force], "reduce run.workers"),
+        ("CMA-ES with population 2", [*ev, "--optimizer", "cmaes", "--population", "2", *force],
+         "ga.population must be >= 3 for run.optimizer = 'cmaes'"),
+        ("gravity of the wrong sign", ["evolve", f["negative_gravity.toml"], *SMALL, *force],
+         "'world.gravity' is the downward acceleration"),
+        ("start below the floor", ["evolve", f["below_floor_start.toml"], *SMALL, *force], "below the floor"),
+        ("creature below the floor", [*ev, "--creature", f["below_floor_creature.xml"], *force], "below the floor"),
+        ("pattern without lights", ["evolve", f["no_lights.toml"], *SMALL, *force], "'patterns[0]' has no lights"),
+        ("patterns with different light counts", ["evolve", f["light_counts.toml"], *SMALL, *force],
+         "every pattern needs the same number of lights"),
+        ("water surface below the floor", ["evolve", f["water_below_floor.toml"], *SMALL, *force],
+         "is not above the floor"),
+        ("empty --out", [*ev, "--out", ""], "--out is empty"),
+        ("motor on a slide joint", [*ev, "--creature", f["slide_motor.xml"], *force],
+         "motor 'm1_z' is on the slide joint 'j1_z'"),
+        ("position actuator (not driven)", [*ev, "--creature", f["position_actuator.xml"], *force],
+         "actuator 'extra' is not a <motor>"),
+        ("analyze --skip nan", ["analyze", run, "--skip", "nan"], "--skip must be a finite number"),
+        ("analyze --skip longer than the episode", ["analyze", run, "--skip", "100"], "leaves nothing to analyse"),
+        ("analyze --save to a folder that cannot be written", ["analyze", run, "--save", "/proc/replay.npz"],
+         "is not writable"),
+        ("analyze --save to a missing folder", ["analyze", run, "--save", t / "nowhere" / "replay.npz"],
+         "does not exist"),
+        ("analyze --steps beyond memory", ["analyze", run, "--steps", "1000000000"], "GiB is available"),
+        ("render into a folder that cannot be written", ["render", run, "--video", "/proc/best.mp4", "--force"],
+         "is not writable"),
         ("render a directory that is not a run", ["render", t], "is not an animata run directory"),
         ("analyze a directory that is not a run", ["analyze", t], "is not an animata run directory"),
     ]

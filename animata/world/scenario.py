@@ -200,6 +200,11 @@ def parse(data: dict, src: str) -> Scenario:
                                    _num(p.get("yaw_deg", 0.0), f"{where}.yaw_deg", src), lights,
                                    None if sz is None else _num(sz, f"{where}.start_z", src)))
     sc.obstacles = [_solid(o, f"obstacles[{i}]", src) for i, o in enumerate(data.get("obstacles", []))]
+    cfg = data.get("config", {})
+    if not isinstance(cfg, dict) or not all(isinstance(v, dict) for v in cfg.values()):
+        raise UserError(f"{src}: 'config' must hold tables like [config.ann] (config sections)")
+    config_mod.apply(config_mod.Config(), cfg, f"{src} [config]")  # unknown keys or types: refused now
+    sc.config = cfg
     counts = [len(sc.all_lights(i)) for i in range(len(sc.patterns))]
     for i, n in enumerate(counts):
         if n == 0:
@@ -209,11 +214,6 @@ def parse(data: dict, src: str) -> Scenario:
         if n != counts[0]:
             raise UserError(f"{src}: every pattern needs the same number of lights (the simulations of a "
                             f"generation run as one batch): 'patterns[{i}]' has {n}, 'patterns[0]' has {counts[0]}")
-    cfg = data.get("config", {})
-    if not isinstance(cfg, dict) or not all(isinstance(v, dict) for v in cfg.values()):
-        raise UserError(f"{src}: 'config' must hold tables like [config.ann] (config sections)")
-    config_mod.apply(config_mod.Config(), cfg, f"{src} [config]")  # unknown keys or types: refused now
-    sc.config = cfg
     return sc
 
 

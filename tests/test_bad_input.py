@@ -335,14 +335,22 @@ if __name__ == "__main__":  # the table of docs/robustness.md
         a[a.index("--seed") + 1] = "4"
         assert animata("evolve", "ground", *a, "--out", other).returncode == 0
         (t / "empty-dir").mkdir()
-        print("| bad input | message (stderr, exit code 2) |\n|---|---|")
+
+        def row(what: str, r: subprocess.CompletedProcess, intact: bool) -> str:
+            msg = r.stderr.strip().replace(td, "…")
+            one = len(msg.splitlines()) == 1 and "Traceback" not in r.stderr
+            return (f"| {what} | {r.returncode} | `{msg}` | {'yes' if intact else 'NO'}"
+                    f"{'' if one else ' (NOT one line)'} |")
+        print("| bad input | exit code | message (stderr) | folder intact |\n|---|---|---|---|")
         for what, argv, _ in cases(t, base):
+            before, listing = snapshot(base), sorted(os.listdir(t))
             r = animata(*argv, cwd=t)
-            print(f"| {what} | `{r.stderr.strip().replace(td, '…')}` |")
+            print(row(what, r, snapshot(base) == before and sorted(os.listdir(t)) == listing))
         for how in CORRUPTIONS:
             run = t / "c"
             shutil.rmtree(run, ignore_errors=True)
             shutil.copytree(base, run)
             _corrupt(run, how, other)
+            before = snapshot(run)
             r = animata(*RESUME, "--out", run, cwd=t)
-            print(f"| resume: {how} | `{r.stderr.strip().replace(td, '…')}` |")
+            print(row(f"resume: {how}", r, snapshot(run) == before))

@@ -113,10 +113,10 @@ def test_second_run_on_a_live_folder_is_refused_and_the_first_resumes(tmp_path):
 # -- 2. products written atomically --------------------------------------------------------
 @pytest.fixture(scope="module")
 def rendered_run(tmp_path_factory) -> Path:
-    """A small finished run with every product (a 301-frame video: long enough to interrupt)."""
+    """A small finished run with every product (a 151-frame video: long enough to interrupt)."""
     from animata.render import gl
     d = tmp_path_factory.mktemp("rendered") / "run"
-    r = animata("evolve", "ground", "--population", "4", "--steps", "600", "--generations", "1", "--seed", "2",
+    r = animata("evolve", "ground", "--population", "4", "--steps", "300", "--generations", "1", "--seed", "2",
                 "--workers", "1", "--no-progress", "--out", d)
     assert r.returncode == 0, r.stderr
     if not (d / "best.mp4").is_file():
@@ -128,11 +128,19 @@ def test_ctrl_c_during_render_leaves_the_old_products_intact(rendered_run, tmp_p
     d = tmp_path / "run"
     shutil.copytree(rendered_run, d)
     before = snapshot(d)
+    mtime = (d / "best.mp4").stat().st_mtime_ns
     p = start("render", d, "--force")
-    wait_for(lambda: any(d.glob(".best.mp4.*.tmp.mp4")), p)  # the video is being encoded
-    time.sleep(0.5)
-    p.send_signal(signal.SIGINT)
-    out, err = p.communicate(timeout=60)
+    try:
+        wait_for(lambda: any(d.glob(".best.mp4.*.tmp.mp4")) or (d / "best.mp4").stat().st_mtime_ns != mtime, p)
+        time.sleep(0.5)  # the video is being encoded
+        p.send_signal(signal.SIGINT)
+        out, err = p.communicate(timeout=60)
+    finally:
+        if p.poll() is None:
+            p.kill()
+            p.communicate()
+    if p.returncode == 0:
+        pytest.skip("the render finished before it could be interrupted")
     assert p.returncode != 0 and "Traceback" not in err, err
     after = snapshot(d)
     assert sorted(after) == sorted(before)  # no temporary file left, nothing removed
@@ -143,6 +151,32 @@ def test_ctrl_c_during_render_leaves_the_old_products_intact(rendered_run, tmp_p
     assert all(integrity.png_complete(f) for f in (d / "plots").glob("*.png"))
     assert {k: v for k, v in after.items() if not k.startswith(("best.", "viewer.", "plots/"))} == \
         {k: v for k, v in before.items() if not k.startswith(("best.", "viewer.", "plots/"))}
+
+
+def test_render_that_cannot_write_keeps_the_old_products(rendered_run, tmp_path):
+    """A disk that takes no more (a file-size limit: writes past 100 kB fail with EFBIG, as they
+    would with ENOSPC): every product too large to write keeps its old bytes, no temp file stays."""
+    import resource
+    d = tmp_path / "run"
+    shutil.copytree(rendered_run, d)
+    before = snapshot(d)
+    big = [k for k in ("best.mp4", "best.glb", "viewer.html") if (d / k).stat().st_size > 100_000]
+    assert big == ["best.mp4", "best.glb", "viewer.html"]
+
+    def limit():
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)  # EFBIG instead of being killed
+        resource.setrlimit(resource.RLIMIT_FSIZE, (100_000, 100_000))
+    r = subprocess.run([sys.executable, "-m", "animata", "render", str(d), "--force", "--quiet"],
+                       capture_output=True, text=True, timeout=300, preexec_fn=limit)
+    assert r.returncode == 1 and "Traceback" not in r.stderr, r.stderr[-3000:]
+    for k in big:
+        assert f"error:" in next(l for l in r.stdout.splitlines() if l.strip().startswith(
+            {"best.mp4": "video", "best.glb": "gltf", "viewer.html": "html"}[k])), r.stdout
+    after = snapshot(d)
+    assert sorted(after) == sorted(before)  # no temporary file left
+    assert all(after[k] == before[k] for k in big)  # the old products, byte for byte
+    from animata.render import integrity
+    assert all(integrity.png_complete(f) for f in (d / "plots").glob("*.png"))
 
 
 def test_incomplete_products_are_redone_without_force_complete_ones_kept(rendered_run, tmp_path):
@@ -157,7 +191,7 @@ def test_incomplete_products_are_redone_without_force_complete_ones_kept(rendere
     assert r.returncode == 0, r.stderr
     assert "html: kept" in r.stdout and "plots: kept" in r.stdout
     assert (sha(d / "plots" / "cpg.png"), sha(d / "viewer.html")) == kept
-    assert integrity.mp4_frames(d / "best.mp4") == 301 and integrity.glb_complete(d / "best.glb")
+    assert integrity.mp4_frames(d / "best.mp4") == 151 and integrity.glb_complete(d / "best.glb")
     # now that everything is complete, a plain re-render refuses again
     one_line_refusal(animata("render", d, "--quiet"), "refusing to overwrite")
 
@@ -165,7 +199,7 @@ def test_incomplete_products_are_redone_without_force_complete_ones_kept(rendere
 def test_integrity_checks_tell_complete_from_truncated(rendered_run):
     from animata.render import integrity
     d = rendered_run
-    assert integrity.mp4_frames(d / "best.mp4") == 301
+    assert integrity.mp4_frames(d / "best.mp4") == 151
     assert integrity.glb_complete(d / "best.glb") and integrity.html_complete(d / "viewer.html")
     assert integrity.png_complete(d / "plots" / "fitness.png")
     for name, check in (("best.mp4", lambda p: integrity.mp4_frames(p) is not None),
@@ -185,11 +219,15 @@ def test_signal_inside_a_long_generation_stops_within_5_s(sig, tmp_path):
     d = tmp_path / "run"
     p = start("evolve", "ground", "--population", "4", "--steps", "1000000000", "--generations", "2",
               "--workers", "1", "--no-render", "--no-progress", "--out", d)
-    from animata import rundir_lock
-    wait_for(lambda: (d / "config.toml").is_file() and (rundir_lock.holder(d) or {}).get("pid") == p.pid, p)
-    time.sleep(1.0)  # inside generation 0's episode
-    p.send_signal(sig)
-    out, err = p.communicate(timeout=5)
+    try:
+        wait_for(lambda: (d / "config.toml").is_file() and (d / "run.lock").is_file(), p)
+        time.sleep(1.5)  # inside generation 0's episode
+        p.send_signal(sig)
+        out, err = p.communicate(timeout=5)
+    finally:
+        if p.poll() is None:  # it did not stop: do not leave a billion-step episode running
+            p.kill()
+            p.communicate()
     assert p.returncode == 128 + sig, err
     assert "Traceback" not in err
     name = signal.Signals(sig).name

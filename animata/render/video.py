@@ -222,13 +222,14 @@ def _render_in_process(model, traj, path: Path, width: int, height: int, max_fps
     with atomic_path(path) as tmp:
         # Frames stream into ffmpeg (no whole video in memory). quality 6 -> libx264 -crf 20; sizes are
         # even, so macro_block_size=2 never rescales.
-        writer = imageio_ffmpeg.write_frames(str(tmp), (width, height), fps=fps_out, codec="libx264", quality=6,
-                                             pix_fmt_out="yuv420p", macro_block_size=2, ffmpeg_log_level="error",
-                                             output_params=["-movflags", "+faststart"])
-        writer.send(None)
-        renderer = mujoco.Renderer(m, height, width, max_geom=max(10000, m.ngeom * 2 + 100))
         n = 0
-        try:
+        writer = renderer = None
+        try:  # ffmpeg (its own process group: a Ctrl-C reaches only us) is stopped before the temp file goes
+            writer = imageio_ffmpeg.write_frames(str(tmp), (width, height), fps=fps_out, codec="libx264", quality=6,
+                                                 pix_fmt_out="yuv420p", macro_block_size=2, ffmpeg_log_level="error",
+                                                 output_params=["-movflags", "+faststart"])
+            writer.send(None)
+            renderer = mujoco.Renderer(m, height, width, max_geom=max(10000, m.ngeom * 2 + 100))
             for i in tqdm(idx, desc="video", unit="frame", disable=not progress, file=sys.stderr, leave=False):
                 d.qpos[:] = traj.qpos[i]
                 mujoco.mj_forward(m, d)
@@ -245,8 +246,10 @@ def _render_in_process(model, traj, path: Path, width: int, height: int, max_fps
                 writer.send(np.ascontiguousarray(_caption(px, lines, font)))
                 n += 1
         finally:
-            renderer.close()
-            writer.close()
+            if renderer is not None:
+                renderer.close()
+            if writer is not None:
+                writer.close()
     return {"path": str(path), "frames": n, "fps": fps_out, "width": width, "height": height,
             "seconds": round(time.perf_counter() - t0, 2), "backend": gl.in_process_backend()}
 

@@ -180,7 +180,6 @@ def test_render_that_cannot_write_keeps_the_old_products(rendered_run, tmp_path)
 
 
 def test_incomplete_products_are_redone_without_force_complete_ones_kept(rendered_run, tmp_path):
-    from animata.render import integrity
     d = tmp_path / "run"
     shutil.copytree(rendered_run, d)
     video = (d / "best.mp4").read_bytes()
@@ -190,6 +189,7 @@ def test_incomplete_products_are_redone_without_force_complete_ones_kept(rendere
     r = animata("render", d, "--quiet")
     assert r.returncode == 0, r.stderr
     assert "html: kept" in r.stdout and "plots: kept" in r.stdout
+    from animata.render import integrity
     assert (sha(d / "plots" / "cpg.png"), sha(d / "viewer.html")) == kept
     assert integrity.mp4_frames(d / "best.mp4") == 151 and integrity.glb_complete(d / "best.glb")
     # now that everything is complete, a plain re-render refuses again
@@ -220,7 +220,7 @@ def test_signal_inside_a_long_generation_stops_within_5_s(sig, tmp_path):
     p = start("evolve", "ground", "--population", "4", "--steps", "1000000000", "--generations", "2",
               "--workers", "1", "--no-render", "--no-progress", "--out", d)
     try:
-        wait_for(lambda: (d / "config.toml").is_file() and (d / "run.lock").is_file(), p)
+        wait_for(lambda: (d / "config.toml").is_file(), p)  # written just before generation 0 starts
         time.sleep(1.5)  # inside generation 0's episode
         p.send_signal(sig)
         out, err = p.communicate(timeout=5)

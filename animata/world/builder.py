@@ -205,9 +205,10 @@ def build_world(scenario: Scenario, creature: CreatureInfo, substeps: int = 0, i
             z = root_z if pat.start_z is None else pat.start_z
             bottom = z - root_z + creature.bottom_z_m
             if bottom < -FLOOR_TOLERANCE_M:
-                how = (f"its start_z = {pat.start_z:g}" if pat.start_z is not None
-                       else f"the creature file's root height ({root_z:g} m)")
+                how, fix = ((f"its start_z = {pat.start_z:g}", "raise start_z") if pat.start_z is not None else
+                            (f"the creature file's root height ({root_z:g} m)",
+                             "raise the root body in the creature file, or give the pattern a start_z"))
                 raise UserError(f"{scenario.source or scenario.name}: pattern {i} ({pat.name}) starts the creature "
                                 f"below the floor: {how} puts its lowest point at z = {bottom:.3g} m "
-                                "(the floor is z = 0); raise start_z")
+                                f"(the floor is z = 0); {fix}")
     return world

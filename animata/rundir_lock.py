@@ -151,6 +151,7 @@ def release(handle: Handle | None) -> None:
 
 def holder(run_dir: str | Path) -> dict | None:
     """The live holder's record, or None when nobody holds the lock (no file, or a stale one).
+    A live holder whose record cannot be read (it is being written) gives all four keys as None.
 
     Probes with a shared non-blocking flock on a separate descriptor, which fails while an
     exclusive holder lives and is dropped at once otherwise; it never writes the file."""
@@ -163,7 +164,7 @@ def holder(run_dir: str | Path) -> dict | None:
         try:
             fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
         except OSError:
-            return _read(fd) or {}
+            return _read(fd) or {"pid": None, "host": None, "started": None, "command": None}
         fcntl.flock(fd, fcntl.LOCK_UN)
         return None
     finally:

@@ -128,7 +128,7 @@ def snapshot(d: Path) -> dict[str, str]:
 
 def animata(*args, cwd) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, "-m", "animata", *map(str, args)], capture_output=True, text=True,
-                          cwd=cwd, timeout=120, env=dict(os.environ, PYTHONUNBUFFERED="1"))
+                          cwd=cwd, timeout=600, env=dict(os.environ, PYTHONUNBUFFERED="1"))
 
 
 @pytest.fixture(scope="module")

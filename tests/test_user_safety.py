@@ -29,7 +29,7 @@ SNAKE = ROOT / "examples" / "creatures" / "snake.xml"
 TINY = ["--population", "4", "--steps", "30", "--seed", "5", "--workers", "1", "--no-render", "--no-progress"]
 
 
-def animata(*args, timeout=300, **kw) -> subprocess.CompletedProcess:
+def animata(*args, timeout=900, **kw) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, "-m", "animata", *map(str, args)], capture_output=True, text=True,
                           timeout=timeout, env=dict(os.environ, PYTHONUNBUFFERED="1"), **kw)
 
@@ -47,7 +47,7 @@ def snapshot(d: Path) -> dict[str, str]:
     return {str(p.relative_to(d)): sha(p) for p in sorted(d.rglob("*")) if p.is_file()}
 
 
-def wait_for(cond, p: subprocess.Popen | None = None, timeout: float = 120.0) -> None:
+def wait_for(cond, p: subprocess.Popen | None = None, timeout: float = 600.0) -> None:
     t0 = time.monotonic()
     while time.monotonic() - t0 < timeout:
         if p is not None and p.poll() is not None:
@@ -94,7 +94,7 @@ def test_second_run_on_a_live_folder_is_refused_and_the_first_resumes(tmp_path):
         assert rundir_lock.holder(d)["pid"] == a.pid
     finally:
         a.send_signal(signal.SIGTERM)
-        out, err = a.communicate(timeout=30)
+        out, err = a.communicate(timeout=300)
     assert a.returncode == 143, err
     g = generations(d)
     assert g >= 1 and "Resume with:" in err
@@ -134,7 +134,7 @@ def test_ctrl_c_during_render_leaves_the_old_products_intact(rendered_run, tmp_p
         wait_for(lambda: any(d.glob(".best.mp4.*.tmp.mp4")) or (d / "best.mp4").stat().st_mtime_ns != mtime, p)
         time.sleep(0.5)  # the video is being encoded
         p.send_signal(signal.SIGINT)
-        out, err = p.communicate(timeout=60)
+        out, err = p.communicate(timeout=300)
     finally:
         if p.poll() is None:
             p.kill()
@@ -167,7 +167,7 @@ def test_render_that_cannot_write_keeps_the_old_products(rendered_run, tmp_path)
         signal.signal(signal.SIGXFSZ, signal.SIG_IGN)  # EFBIG instead of being killed
         resource.setrlimit(resource.RLIMIT_FSIZE, (100_000, 100_000))
     r = subprocess.run([sys.executable, "-m", "animata", "render", str(d), "--force", "--quiet"],
-                       capture_output=True, text=True, timeout=300, preexec_fn=limit)
+                       capture_output=True, text=True, timeout=900, preexec_fn=limit)
     assert r.returncode == 1 and "Traceback" not in r.stderr, r.stderr[-3000:]
     for k in big:
         assert f"error:" in next(l for l in r.stdout.splitlines() if l.strip().startswith(

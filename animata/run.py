@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from animata import config as config_mod
+from animata import rundir_lock
 from animata.config import Config
 from animata.creature.loader import CreatureInfo, load_creature
 from animata.errors import UserError
@@ -169,11 +170,20 @@ def _history_text(rows: list[dict]) -> str:
     return buf.getvalue()
 
 
+class _Stop(BaseException):
+    """Raised by the first SIGINT/SIGTERM while a generation is being evaluated: the generation is
+    abandoned at once (within a control period); nothing of it has been written."""
+
+
 class _Interrupt:
-    """Turn SIGINT/SIGTERM into a flag checked between generations (writes are never cut)."""
+    """SIGINT/SIGTERM during the evaluation of a generation stop it at once (`_Stop`, raised in
+    the main thread when the current control period's physics returns); during the writes that
+    follow a generation they set a flag checked once the writes are done (writes are never cut)."""
 
     def __init__(self):
         self.hit = None
+        self.stoppable = False
+        self.cut = False  # True when a generation was abandoned
 
     def __enter__(self):
         self.old = {s: signal.signal(s, self._handle) for s in (signal.SIGINT, signal.SIGTERM)}
@@ -183,11 +193,33 @@ class _Interrupt:
         if self.hit is not None:  # second Ctrl-C: stop now (the last checkpoint stays valid)
             raise KeyboardInterrupt
         self.hit = signal.Signals(signum).name
+        if self.stoppable:
+            self.stoppable = False
+            self.cut = True
+            raise _Stop
 
     def __exit__(self, *exc):
         for s, h in self.old.items():
             signal.signal(s, h)
         return False
+
+
+def _saved_generations(out: Path) -> int:
+    """Generations the checkpoint on disk holds (0 when there is none or it does not load)."""
+    try:
+        return int(load_checkpoint(out)[1]["generation"])
+    except (UserError, KeyError, TypeError, ValueError, OSError):
+        return 0
+
+
+def _interrupted_message(sig: str, generations: int, cut: bool, resume_cmd: str) -> str:
+    """What an interrupted run has on disk, truthfully: the completed generations, or nothing."""
+    lost = f"generation {generations} was cut short and is lost; " if cut else ""
+    if generations == 0:
+        return (f"interrupted by {sig} before the first generation completed; {lost}nothing was saved "
+                "(no checkpoint): start again with --force")
+    return (f"interrupted by {sig} after generation {generations}: generations 0-{generations - 1} are "
+            f"saved and the checkpoint is valid; {lost}Resume with: {resume_cmd}")
 
 
 @dataclass
@@ -196,6 +228,7 @@ class RunResult:
     generations: int
     best_fitness: float
     interrupted: str | None
+    lock: object = None  # with evolve(keep_lock=True): the run directory's lock, still held
 
 
 def _fmt(x: float) -> str:
@@ -286,8 +319,12 @@ def resume_command(cfg: Config, out: Path, stored_generations: int | None = None
 
 
 def evolve(cfg: Config, out: Path, resume: bool = False, force: bool = False, progress: bool = True,
-           log=print, explicit: dict | None = None) -> RunResult:
+           log=print, explicit: dict | None = None, keep_lock: bool = False) -> RunResult:
     """Run (or, with resume, continue) the generations loop in `out`.
+
+    The directory's lock (animata.rundir_lock) is held from the first write to the return; with
+    `keep_lock` a successful call returns still holding it (RunResult.lock: release it with
+    rundir_lock.release), so that what follows (the final render) runs under the same lock.
 
     Everything that can be refused is checked before the first write: the directory, the
     checkpoint (format, checksums, configuration, optimizer state), the creature and scenario,
@@ -296,14 +333,45 @@ def evolve(cfg: Config, out: Path, resume: bool = False, force: bool = False, pr
     """
     out = Path(out)
     check_dir(out, resume, force)
+    if resume:
+        state, meta = load_checkpoint(out)
+        cfg = _resume_config(cfg, out, meta, explicit)
+    world = world_for(cfg, out if resume else None)
+    estimate_memory(cfg, world)
+    if resume:
+        _restore_checked(cfg, state, meta, world, out)
+    # Everything checked: take the directory's lock (held for the run's life), then check again
+    # under it, since another process may have changed the directory in between.
+    lock = _lock_dir(out)
+    res = None
+    try:
+        res = _evolve_locked(cfg, out, resume, force, progress, log, explicit, world)
+        if keep_lock:
+            res.lock = lock
+        return res
+    finally:
+        if res is None or not keep_lock:
+            rundir_lock.release(lock)
+
+
+def _lock_dir(out: Path):
+    """Create the run directory if needed and take its lock (UserError naming a live holder)."""
+    if not out.is_dir():
+        try:
+            out.mkdir(parents=True, exist_ok=True)
+        except OSError as e:
+            raise UserError(f"output directory {out} cannot be created ({e.strerror})") from None
+    return rundir_lock.acquire(out)
+
+
+def _evolve_locked(cfg: Config, out: Path, resume: bool, force: bool, progress: bool, log,
+                   explicit: dict | None, world: World) -> RunResult:
+    check_dir(out, resume, force)
     stored_generations = None
     if resume:
         state, meta = load_checkpoint(out)
         cfg = _resume_config(cfg, out, meta, explicit)
         stored_generations = config_mod.read_toml(out / "config.toml").get("run", {}).get("generations")
-    world = world_for(cfg, out if resume else None)
-    estimate_memory(cfg, world)
-    if resume:
         opt = _restore_checked(cfg, state, meta, world, out)
         history, best = _resume_records(meta, out, opt.generation)
     else:
@@ -330,7 +398,11 @@ def evolve(cfg: Config, out: Path, resume: bool = False, force: bool = False, pr
             while opt.generation < cfg.run.generations:
                 t0 = time.perf_counter()
                 genomes = opt.ask().copy()
-                res = evaluator.evaluate(genomes)
+                intr.stoppable = True
+                try:
+                    res = evaluator.evaluate(genomes)
+                finally:
+                    intr.stoppable = False
                 opt.tell(res.fitness)
                 secs = time.perf_counter() - t0
                 g = opt.generation - 1
@@ -367,16 +439,18 @@ def evolve(cfg: Config, out: Path, resume: bool = False, force: bool = False, pr
                 if intr.hit:
                     interrupted = intr.hit
                     break
-    except KeyboardInterrupt:
+    except (KeyboardInterrupt, _Stop):
         interrupted = (intr.hit if intr is not None else None) or "SIGINT"
     finally:
         if bar is not None:
             bar.close()
         evaluator.close()
-    if interrupted:
-        log(f"interrupted by {interrupted} after generation {opt.generation}; checkpoint is valid. "
-            f"Resume with: {resume_command(cfg, out, stored_generations)}")
-    return RunResult(out, opt.generation, opt.best_fitness, interrupted)
+    done = opt.generation
+    if interrupted:  # what is on disk, read back: the truth even after a second Ctrl-C mid-write
+        done = _saved_generations(out)
+        log(_interrupted_message(interrupted, done, bool(intr is not None and intr.cut),
+                                 resume_command(cfg, out, stored_generations)))
+    return RunResult(out, done, opt.best_fitness, interrupted)
 
 
 def _config_sha(cfg: Config) -> str:
@@ -462,6 +536,11 @@ def estimate_memory(cfg: Config, world: World, limit_fraction: float = 0.8) -> i
     est = sum(parts.values())
     avail = available_memory()
     if avail is not None and est > limit_fraction * avail:
+        if parts["threads"] >= max(parts["simulations"], parts["controller"], parts["optimizer"]):
+            threads = cfg.run.workers or (os.cpu_count() or 1)
+            raise UserError(f"run would need about {est / 2**30:.1f} GiB, most of it for {threads} physics threads "
+                            f"(one MuJoCo workspace each), but only {avail / 2**30:.1f} GiB is available; "
+                            f"reduce run.workers (--workers; this machine has {os.cpu_count()} cores)")
         raise UserError(f"run would need about {est / 2**30:.1f} GiB for {nsim} simulations "
                         f"({cfg.ga.population} individuals x {len(world.scenario.patterns)} patterns) but only "
                         f"{avail / 2**30:.1f} GiB is available; reduce ga.population or the creature/scenario size")

@@ -35,11 +35,17 @@ def _figure(nrows: int = 1, **kw):
 
 
 def _save(fig, path: Path, numbers: dict | None = None) -> Path:
-    """Write the PNG; ``numbers`` (the figure's metrics) go into its text chunk "animata" as JSON."""
+    """Write the PNG; ``numbers`` (the figure's metrics) go into its text chunk "animata" as JSON.
+    Rendered in memory, then written atomically: never half a PNG."""
+    import io
     import json
+
+    from animata.storage import atomic_write
     path.parent.mkdir(parents=True, exist_ok=True)
     meta = {"animata": json.dumps(numbers, default=float)} if numbers else None
-    fig.savefig(path, dpi=DPI, metadata=meta)
+    buf = io.BytesIO()
+    fig.savefig(buf, format=path.suffix.lstrip(".") or "png", dpi=DPI, metadata=meta)
+    atomic_write(path, buf.getvalue())
     return path
 
 

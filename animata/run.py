@@ -318,19 +318,19 @@ def evolve(cfg: Config, out: Path, resume: bool = False, force: bool = False, pr
     from animata.evaluate.base import make_evaluator
     n_ind = len(opt.ask())
     evaluator = make_evaluator(lambda: world_for(cfg, out), cfg, n_ind)
-    bar = None
-    if progress:
-        from tqdm import tqdm
-        bar = tqdm(total=cfg.run.generations, initial=opt.generation, desc="evolve", unit="gen",
-                   file=sys.stderr, dynamic_ncols=True)
+    from animata.progress import GenerationProgress
+    bar = GenerationProgress(cfg.run.generations, opt.generation, cfg.episode.steps / cfg.episode.control_hz,
+                             enabled=progress)
+    sim_steps = n_ind * len(world.scenario.patterns) * cfg.episode.steps
     interrupted = None
     intr = None
     try:
         with _Interrupt() as intr:
             while opt.generation < cfg.run.generations:
                 t0 = time.perf_counter()
+                bar.begin(opt.generation)
                 genomes = opt.ask().copy()
-                res = evaluator.evaluate(genomes)
+                res = evaluator.evaluate(genomes, progress=bar.update) if bar.live else evaluator.evaluate(genomes)
                 opt.tell(res.fitness)
                 secs = time.perf_counter() - t0
                 g = opt.generation - 1
@@ -359,19 +359,14 @@ def evolve(cfg: Config, out: Path, resume: bool = False, force: bool = False, pr
                 except OSError as e:
                     raise UserError(f"cannot write to {out} ({e.strerror}) after generation {g}; the last "
                                     f"checkpoint is intact: resume with {resume_command(cfg, out, stored_generations)}") from None
-                if bar is not None:
-                    steps = len(genomes) * len(world.scenario.patterns) * cfg.episode.steps
-                    bar.set_postfix_str(f"gen {g} best {bmax:.4g} mean {mean:.4g} "
-                                        f"{len(genomes) / secs:.1f} eval/s {steps / secs:.0f} steps/s")
-                    bar.update(1)
+                bar.end(g, bmax, mean, opt.best_fitness, secs, sim_steps)
                 if intr.hit:
                     interrupted = intr.hit
                     break
     except KeyboardInterrupt:
         interrupted = (intr.hit if intr is not None else None) or "SIGINT"
     finally:
-        if bar is not None:
-            bar.close()
+        bar.close()
         evaluator.close()
     if interrupted:
         log(f"interrupted by {interrupted} after generation {opt.generation}; checkpoint is valid. "

@@ -13,7 +13,9 @@ from animata.evaluate.episode import EpisodeResult
 
 
 class Evaluator(Protocol):
-    def evaluate(self, genomes: np.ndarray) -> EpisodeResult: ...
+    def evaluate(self, genomes: np.ndarray, progress=None) -> EpisodeResult:
+        """progress: optional callable(done, total) in simulation control steps (individuals x
+        patterns x control steps), called as the generation advances; it only observes."""
 
     def close(self) -> None: ...
 

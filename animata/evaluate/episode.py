@@ -192,7 +192,10 @@ class Simulator:
         return self.cpg.step(g, b, p.rows, o) * motor, angle
 
     # -- an episode ---------------------------------------------------------------------------
-    def run(self, genomes: np.ndarray, patterns: list[int], steps: int, recorder=None) -> EpisodeResult:
+    def run(self, genomes: np.ndarray, patterns: list[int], steps: int, recorder=None,
+            progress=None) -> EpisodeResult:
+        """progress: optional callable(control steps done), called after each control period; it
+        only observes (the result is the same with or without it)."""
         w = self.world
         n_ind, n_pat, n_cre = len(genomes), len(patterns), w.n_creatures
         assert n_ind * n_pat == self.nsim, "simulator size must equal individuals x patterns"
@@ -264,6 +267,8 @@ class Simulator:
             for t in range(steps):
                 pending = control(0, t)
                 account(0, pending, physics(0))
+                if progress is not None:
+                    progress(t + 1)
         else:
             # Pipeline: part 0 steps in the background while part 1's controller runs, and so on.
             # One MuJoCo call at a time (a Batch's calls must not overlap), on all its threads.
@@ -281,6 +286,8 @@ class Simulator:
                     if t + 1 < steps:
                         fut = pool.submit(physics, 0)
                     account(1, pend1, failed1)
+                    if progress is not None:
+                        progress(t + 1)
         unstable |= (b.warning[:, _UNSTABLE_WARNINGS, 0] > 0).any(axis=1)
         unstable |= ~np.isfinite(self.qpos).all(axis=1)
         if recorder is not None:

@@ -14,8 +14,11 @@ class LocalEvaluator:
         self.patterns = list(range(len(world.scenario.patterns)))
         self.sim = Simulator(world, cfg, n_individuals * len(self.patterns), cfg.run.workers)
 
-    def evaluate(self, genomes: np.ndarray) -> EpisodeResult:
-        return self.sim.run(genomes, self.patterns, self.cfg.episode.steps)
+    def evaluate(self, genomes: np.ndarray, progress=None) -> EpisodeResult:
+        """progress: optional callable(done, total), in simulation control steps."""
+        steps, nsim = self.cfg.episode.steps, self.sim.nsim
+        tick = None if progress is None else (lambda t: progress(t * nsim, steps * nsim))
+        return self.sim.run(genomes, self.patterns, steps, progress=tick)
 
     def close(self) -> None:
         self.sim = None

@@ -173,6 +173,7 @@ class RayEvaluator:
             self._owns = True
         world = world_factory()
         self.spec = world_spec(world, cfg)
+        self.n_patterns = len(world.scenario.patterns)
         cpus = int(ray.cluster_resources().get("CPU", 1))
         per = cpus_per_actor or int(os.environ.get("ANIMATA_RAY_CPUS_PER_ACTOR", 0)) or cfg.run.workers or 2
         self.per = max(1, min(per, cpus))
@@ -188,12 +189,16 @@ class RayEvaluator:
     def _after_submit(self, refs: list) -> None:
         """Called once per generation after the slices are submitted (tests inject failures here)."""
 
-    def evaluate(self, genomes: np.ndarray) -> EpisodeResult:
+    def evaluate(self, genomes: np.ndarray, progress=None) -> EpisodeResult:
+        """progress: optional callable(done, total) in simulation control steps, called as each
+        slice finishes (the workers are remote: their steps are not seen one by one)."""
         ray = self.ray
         genomes = np.ascontiguousarray(genomes, dtype=np.float64)
         assert len(genomes) == self.n, "population size differs from the one the actors were built for"
         refs = [a.evaluate.remote(genomes[s]) for a, s in zip(self.actors, self.slices)]
         self._after_submit(refs)
+        if progress is not None:
+            self._report(refs, progress)
         parts = []
         for i, s in enumerate(self.slices):
             for attempt in range(MAX_RETRIES + 1):
@@ -215,6 +220,16 @@ class RayEvaluator:
                     refs[i] = self.actors[i].evaluate.remote(genomes[s])
         fit, V, L, bad = (np.concatenate([p[k] for p in parts]) for k in range(4))
         return EpisodeResult(fitness=fit, V=V, L=L, unstable=bad)
+
+    def _report(self, refs: list, progress) -> None:
+        """Call progress as slices finish (a failed slice counts as finished; it is retried below)."""
+        per = self.n_patterns * self.cfg.episode.steps
+        size = {r.hex(): (s.stop - s.start) * per for r, s in zip(refs, self.slices)}
+        total, done, pending = self.n * per, 0, list(refs)
+        while pending:
+            ready, pending = self.ray.wait(pending, num_returns=1)
+            done += sum(size[r.hex()] for r in ready)
+            progress(done, total)
 
     def close(self) -> None:
         ray = self.ray

@@ -94,7 +94,10 @@ def run(args) -> int:
     if res.interrupted:
         import signal
         return 128 + int(getattr(signal, res.interrupted, signal.SIGINT))  # 130 SIGINT, 143 SIGTERM
+    rc = 0
     if not args.no_render:
         from animata.cli.render import render_run
-        return render_run(out, pattern=0, force=True, progress=not args.no_progress)
-    return 0
+        rc = render_run(out, pattern=0, force=True, progress=not args.no_progress, summary=False)
+    from animata.summary import summarize
+    print(summarize(out, {} if args.no_render else None, progress=not args.no_progress), flush=True)  # {}: nothing rendered now
+    return rc

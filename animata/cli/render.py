@@ -18,7 +18,7 @@ def add_parser(sub) -> None:
     p.add_argument("--plots", type=Path, metavar="DIR", help=f"plots folder (default DIR/{DEFAULTS['plots']})")
     p.add_argument("--no-video", action="store_true", help="skip the video (the slowest product)")
     p.add_argument("--force", action="store_true", help="overwrite existing output files")
-    p.add_argument("--quiet", action="store_true", help="no progress output")
+    p.add_argument("--quiet", "--no-progress", dest="quiet", action="store_true", help="no progress output")
     p.set_defaults(func=run)
 
 
@@ -43,21 +43,27 @@ def run(args) -> int:
     from animata.render.products import render_products
     from animata.replay import replay_run
 
+    from animata.progress import mode
+    live = mode(not args.quiet) == "bar"  # a video bar and a line per product, on a terminal only
     model, traj = replay_run(run_dir, args.pattern)
     history = run_dir / "history.csv"
     res = render_products(model, traj, run_dir, video=paths["video"], html=paths["html"], gltf=paths["gltf"],
                           plots=paths["plots"], history_csv=history if history.is_file() else None,
-                          progress=not args.quiet)
+                          progress=live)
     failed = [k for k, v in res.items() if isinstance(v, str) and v.startswith("error:")]
-    for k, v in res.items():
-        if isinstance(v, str) and not k.startswith("plots/"):
-            print(f"{k:>6}: {v}")
+    if getattr(args, "summary", True):
+        from animata.summary import summarize
+        print(summarize(run_dir, res, progress=not args.quiet), flush=True)
+    else:  # the caller prints the summary; failures are said here
+        for k in failed:
+            print(f"{k:>6}: {res[k]}")
     return 1 if failed else 0
 
 
-def render_run(run_dir: Path, pattern: int = 0, force: bool = False, progress: bool = True) -> int:
+def render_run(run_dir: Path, pattern: int = 0, force: bool = False, progress: bool = True,
+               summary: bool = True) -> int:
     """What `animata evolve` calls at the end: the default products of `animata render DIR`."""
     import argparse
     args = argparse.Namespace(dir=Path(run_dir), pattern=pattern, video=None, html=None, gltf=None, plots=None,
-                              no_video=False, force=force, quiet=not progress)
+                              no_video=False, force=force, quiet=not progress, summary=summary)
     return run(args)

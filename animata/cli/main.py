@@ -16,6 +16,7 @@ COMMANDS = {
     "compare": "compare",
     "model": "model",
     "scenarios": "scenarios",
+    "status": "status",
 }
 
 

@@ -340,7 +340,7 @@ def run_compare(scenario: str, out: Path, optimizers: list[str], seeds: list[int
                 file: str | None = None, population: int | None = None, generations: int | None = None,
                 steps: int | None = None, workers: int | None = None, threshold: float | None = None,
                 force: bool = False, resume_runs: bool = False, analyze: bool = False,
-                log=print) -> tuple[Comparison | None, str | None]:
+                log=print, progress: bool = False) -> tuple[Comparison | None, str | None]:
     """Run (or reuse) every optimizer x seed, then write compare.csv/.json/.png in out.
 
     Returns (comparison, interrupted): interrupted is the signal name if a run was stopped (then
@@ -356,15 +356,17 @@ def run_compare(scenario: str, out: Path, optimizers: list[str], seeds: list[int
         for n in OUTPUTS:
             (out / n).unlink(missing_ok=True)
     histories = []
-    for o, s, cfg in plan:
+    for k, (o, s, cfg) in enumerate(plan):
         d = out / run_name(o, s)
         state = run_state(d, cfg) if resume_runs else "none"
         if state == "finished":
             how = "reused"
         else:
             resume = state == "partial"
+            if progress:  # the run's own progress line follows
+                log(f"run {k + 1}/{len(plan)}: {run_name(o, s)}")
             res = evolve(cfg, d, resume=resume, force=force or (resume_runs and not resume),
-                         progress=False, log=log)
+                         progress=progress, log=log)
             if res.interrupted:
                 return None, res.interrupted
             how = "resumed" if resume else "finished"

@@ -60,6 +60,15 @@ def _width() -> dict:
     return {"ncols": 120, "nrows": 24}
 
 
+def bar(iterable=None, enabled: bool = True, **kw):
+    """A tqdm line on stderr for work counted in units (patterns, episodes), shown only in 'bar'
+    mode (a terminal); elsewhere the iterable passes through untouched."""
+    from tqdm import tqdm
+    on = mode(enabled) == "bar"
+    return tqdm(iterable, file=sys.stderr, leave=False, mininterval=0, disable=not on,
+                **(_width() if on else {}), **kw)
+
+
 def _g(x: float) -> str:
     return f"{x:.4g}" if x is not None and math.isfinite(x) else str(x)
 

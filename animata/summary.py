@@ -10,10 +10,7 @@ from __future__ import annotations
 
 import importlib.util
 import math
-import sys
 from pathlib import Path
-
-from animata.progress import mode as progress_mode
 
 PRODUCTS = {"html": "viewer.html", "video": "best.mp4", "gltf": "best.glb", "plots": "plots"}
 SUMMARY_FILE = "summary.json"
@@ -54,18 +51,14 @@ def collect(run_dir: Path, progress: bool = True) -> dict:
     n = len(sc.patterns)
 
     has_g0 = (run_dir / "generation0.json").is_file()
-    bar = None
-    if progress_mode(progress) == "bar":
-        from tqdm import tqdm
-        bar = tqdm(total=n * (1 + has_g0), desc="what emerged: replaying", unit="episode", leave=False,
-                   file=sys.stderr, mininterval=0)
+    from animata.progress import bar as progress_bar
+    bar = progress_bar(total=n * (1 + has_g0), enabled=progress, desc="what emerged: replaying", unit="episode")
 
     def side(genome: str) -> list[dict]:
         out = []
         for p in range(n):
             out.append(_clean(headline(analyze_run(run_dir, p, genome=genome), bool(sc.obstacles))))
-            if bar is not None:
-                bar.update(1)
+            bar.update(1)
         return out
 
     try:
@@ -76,8 +69,7 @@ def collect(run_dir: Path, progress: bool = True) -> dict:
             base = json.loads((run_dir / "generation0.json").read_text())
             data["generation0"] = {"fitness": _clean(base["fitness"]), "patterns": side("generation0")}
     finally:
-        if bar is not None:
-            bar.close()
+        bar.close()
     return data
 
 

@@ -22,6 +22,7 @@ def add_parser(sub) -> None:
                    help="seconds of start-up left out of the gait metrics (default 1)")
     p.add_argument("--save", metavar="NPZ", help="also save the replayed trajectory")
     p.add_argument("--json", action="store_true", help="print JSON")
+    p.add_argument("--no-progress", action="store_true", help="no progress line (with --all-patterns)")
     p.set_defaults(func=run)
 
 
@@ -129,8 +130,11 @@ def run(args) -> int:
         patterns = list(range(n))
     else:
         patterns = [args.pattern]
+    from animata.progress import bar
     results = [analyze_run(args.run_dir, p, args.scenario, args.zero_optical, args.blind_to_others, args.steps,
-                           args.skip, args.save if len(patterns) == 1 else None, args.genome) for p in patterns]
+                           args.skip, args.save if len(patterns) == 1 else None, args.genome)
+               for p in bar(patterns, len(patterns) > 1 and not getattr(args, "no_progress", False),
+                            desc="analyze", unit="pattern")]
     if args.json:
         data = _clean(results if args.all_patterns else results[0])
         print(json.dumps(data, indent=2))

@@ -28,18 +28,21 @@ def add_parser(sub) -> None:
     p.add_argument("--analyze", action="store_true",
                    help="also replay each run's best and report its progress toward the light (body lengths)")
     p.add_argument("--json", action="store_true", help="print the comparison as JSON instead of a table")
+    p.add_argument("--no-progress", action="store_true", help="no live progress line on a terminal")
     p.set_defaults(func=run)
 
 
 def run(args) -> int:
     from animata.compare import json_text, parse_list, run_compare, table_text
+    from animata.progress import mode
     optimizers = parse_list(args.optimizers, "optimizers")
     seeds = parse_list(args.seeds, "seeds", int)
     out = Path(args.out or f"runs/compare-{Path(args.scenario).stem}")
     comp, interrupted = run_compare(args.scenario, out, optimizers, seeds, args.preset, args.config,
                                     args.population, args.generations, args.steps, args.workers,
                                     args.threshold, args.force, args.resume_runs, args.analyze,
-                                    log=lambda s: print(s, file=sys.stderr, flush=True))
+                                    log=lambda s: print(s, file=sys.stderr, flush=True),
+                                    progress=mode(not args.no_progress) == "bar")
     if interrupted:
         import signal
         print(f"comparison interrupted; continue it with --resume-runs --out {out}", file=sys.stderr)

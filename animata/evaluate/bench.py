@@ -239,6 +239,10 @@ def run_bench(scenario: str = "ground", population: int = 50, steps: int = 200,
         c = (time.process_time() - c0) / (nsim * steps)
         best[key] = max(best.get(key, 0.0), rate)
         cpu[key] = min(cpu.get(key, np.inf), c)
+        done[0] += 1
+        say(f"  [{done[0]}/{n_measures}] {key}: {rate:,.0f} steps/s")
+
+    done, n_measures = [0], repeat * (len(threads) + 2)
 
     load0 = os.getloadavg()[0] if hasattr(os, "getloadavg") else None
 

@@ -28,7 +28,8 @@ def render_products(model, traj, out_dir: Path, *, video: Path | None, html: Pat
     made holds a one-line ``"error: ..."`` or ``"skipped: ..."`` string instead (the others are
     still written). ``plots`` is a folder; its figures are listed as ``"plots/<name>"``. A video
     without a headless OpenGL backend is skipped with one line, also printed to stderr. With
-    ``progress`` a tqdm bar (video) and one line per product go to stderr. Timings (seconds)
+    ``progress`` a tqdm bar (video) and one line per finished product go to stderr (the paths are
+    in the returned dict, for the caller to list once). Timings (seconds)
     are under ``"seconds"``.
     """
     out_dir = Path(out_dir)
@@ -44,7 +45,7 @@ def render_products(model, traj, out_dir: Path, *, video: Path | None, html: Pat
         except Exception as e:  # noqa: BLE001 - one product failing must not stop the others
             out[name] = f"error: {type(e).__name__}: {e}"
         seconds[name] = round(time.perf_counter() - t0, 3)
-        say(f"{name}: {out[name]}")
+        say(f"{name}: {'done' if is_ok(out[name]) else out[name]} ({seconds[name]:.1f} s)")  # paths: the caller's summary
 
     glb: dict = {}
     if gltf is not None or html is not None:
@@ -82,7 +83,7 @@ def render_products(model, traj, out_dir: Path, *, video: Path | None, html: Pat
         good = [v for v in res.values() if is_ok(v)]
         out["plots"] = str(plots) if good else "error: no plot could be drawn"
         seconds["plots"] = round(time.perf_counter() - t0, 3)
-        say(f"plots: {out['plots']} ({len(good)}/{len(res)} figures)")
+        say(f"plots: {len(good)}/{len(res)} figures ({seconds['plots']:.1f} s)")
     if video is not None:
         from animata.render.video import NoGLError, render_video
 
@@ -90,7 +91,7 @@ def render_products(model, traj, out_dir: Path, *, video: Path | None, html: Pat
         t0 = time.perf_counter()
         try:
             out["video"] = render_video(model, traj, video, progress=progress)["path"]
-            say(f"video: {out['video']}")
+            say("video: done")
         except NoGLError as e:
             out["video"] = f"skipped: no video: {e}"
             print(f"animata: {out['video']}", file=sys.stderr, flush=True)

@@ -151,3 +151,22 @@ def test_without_ray_the_engine_says_how_to_install_it(tmp_path):
     assert p.returncode == 2
     lines = [line for line in p.stderr.splitlines() if line.strip()]
     assert len(lines) == 1 and "pip install 'animata[ray]'" in lines[0]
+
+
+def test_progress_counts_each_finished_slice(cluster, monkeypatch):
+    """The Ray evaluator reports progress as each remote slice finishes; results are unchanged."""
+    monkeypatch.setenv("ANIMATA_RAY_ADDRESS", cluster)
+    cfg = _cfg()
+    world = world_for(cfg)
+    genomes = make_optimizer(cfg, world).ask().copy()
+    ev = RayEvaluator(lambda: world_for(cfg), cfg, cfg.ga.population, n_actors=3, cpus_per_actor=1)
+    try:
+        calls = []
+        with_progress = ev.evaluate(genomes, progress=lambda d, t: calls.append((d, t)))
+        without = ev.evaluate(genomes)
+    finally:
+        ev.close()
+    total = cfg.ga.population * len(world.scenario.patterns) * cfg.episode.steps
+    assert [d for d, _ in calls] == sorted(d for d, _ in calls) and calls[-1] == (total, total)
+    assert 1 <= len(calls) <= 3 and all(t == total for _, t in calls)
+    assert np.array_equal(with_progress.fitness, without.fitness)

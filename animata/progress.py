@@ -75,7 +75,8 @@ def _g(x: float) -> str:
 
 class GenerationProgress:
     """What the generations loop shows: within a generation, simulated seconds done of the
-    episode, simulation steps per second, time left for the generation and for the run."""
+    episode, simulation steps per second, time left for the generation and for the run.
+    Generations are named as in history.csv and best.json (from 0), with the count in brackets."""
 
     def __init__(self, generations: int, first: int, episode_s: float, enabled: bool = True,
                  mode_: str | None = None):
@@ -123,7 +124,7 @@ class GenerationProgress:
         frac = done / total if total else 0.0
         gen_left, run_left = self.left(frac, elapsed)
         rate = f"{done / elapsed:,.0f}" if elapsed > 0 and done > 0 else "?"
-        self.bar.set_description_str(f"gen {self.g + 1}/{self.generations}", refresh=False)
+        self.bar.set_description_str(f"gen {self.g} ({self.g + 1}/{self.generations})", refresh=False)
         self.bar.n = frac * self.episode_s
         best = f", best {_g(self.best_so_far)}" if math.isfinite(self.best_so_far) else ""
         text = (f"{frac * self.episode_s:.1f}/{self.episode_s:g} s simulated, gen {duration(gen_left)} left, "
@@ -148,7 +149,7 @@ class GenerationProgress:
         if self.mode == "off":
             return
         run_left = (self.generations - g - 1) * self._per_gen(1.0, secs)
-        line = (f"generation {g + 1}/{self.generations}: best {_g(best)}, mean {_g(mean)}, "
+        line = (f"generation {g} ({g + 1}/{self.generations}): best {_g(best)}, mean {_g(mean)}, "
                 f"best so far {_g(best_so_far)}; {secs:.1f} s, {sim_steps / secs:,.0f} steps/s, "
                 f"run {duration(run_left)} left")
         if self.bar is not None:  # above the live line, which stays at the bottom

@@ -46,7 +46,7 @@ def test_live_line_advances_within_one_generation(tmp_path):
     env = dict(os.environ, ANIMATA_PROGRESS_INTERVAL="0.05")
     rc, out = _in_terminal(EVOLVE + ["--generations", "1", "--steps", "1200", "--out", str(tmp_path / "r")], env)
     assert rc == 0, out[-2000:]
-    frames = re.findall(r"gen 1/1 +\d+%\|[^|]*\| ([\d.]+)/20 s simulated, gen (\S+) left, run (\S+) left, "
+    frames = re.findall(r"gen 0 \(1/1\) +\d+%\|[^|]*\| ([\d.]+)/20 s simulated, gen (\S+) left, run (\S+) left, "
                         r"(\S+) steps/s", out)
     done = [float(f[0]) for f in frames]
     inside = sorted(set(d for d in done if 0 < d < 20))
@@ -57,7 +57,7 @@ def test_live_line_advances_within_one_generation(tmp_path):
     assert all(re.fullmatch(r"\d+:\d\d", f[1]) and re.fullmatch(r"\d+:\d\d", f[2]) for f in later), later[:3]
     assert all(float(f[3].replace(",", "")) > 0 for f in later)
     # and the generation's line, printed above the live line
-    assert re.search(r"generation 1/1: best \S+, mean \S+, best so far \S+; [\d.]+ s, [\d,]+ steps/s", out)
+    assert re.search(r"generation 0 \(1/1\): best \S+, mean \S+, best so far \S+; [\d.]+ s, [\d,]+ steps/s", out)
 
 
 def test_not_a_terminal_gives_one_line_per_generation(tmp_path):
@@ -66,7 +66,8 @@ def test_not_a_terminal_gives_one_line_per_generation(tmp_path):
                        capture_output=True, text=True, timeout=300, env=env)
     assert r.returncode == 0, r.stderr[-2000:]
     lines = [l for l in r.stdout.splitlines() if l.startswith("generation ")]
-    assert [l.split(":")[0] for l in lines] == ["generation 1/3", "generation 2/3", "generation 3/3"], r.stdout
+    assert [l.split(":")[0] for l in lines] == ["generation 0 (1/3)", "generation 1 (2/3)", "generation 2 (3/3)"], \
+        r.stdout
     assert "\r" not in r.stdout + r.stderr and "simulated" not in r.stdout + r.stderr
     # the numbers are the run's own
     hist = np.genfromtxt(tmp_path / "r" / "history.csv", delimiter=",", names=True)
@@ -78,7 +79,7 @@ def test_no_progress_is_quiet(tmp_path):
     r = subprocess.run(EVOLVE + ["--generations", "2", "--steps", "30", "--no-progress", "--out", str(tmp_path / "r")],
                        capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr[-2000:]
-    assert "generation 1/2" not in r.stdout and "simulated" not in r.stderr and r.stderr.strip() == ""
+    assert "generation 0 (1/2)" not in r.stdout and "simulated" not in r.stderr and r.stderr.strip() == ""
 
 
 def test_progress_does_not_change_the_run(tmp_path):

@@ -354,6 +354,7 @@ def evolve(cfg: Config, out: Path, resume: bool = False, force: bool = False, pr
                         atomic_write_text(out / "generation0.json", best_text)
                     # the checkpoint carries history and best too: a resume needs nothing else
                     save_checkpoint(out, opt.state(), {"config_sha": _config_sha(cfg), "generation": opt.generation,
+                                                       "generations": cfg.run.generations,  # the target (status)
                                                        "history": [{k: str(v) for k, v in r.items()} for r in history],
                                                        "best": best_text})
                 except OSError as e:

@@ -77,7 +77,6 @@ def _float(x) -> float:
 def status(run_dir: Path) -> dict:
     """The state of the run in run_dir as data; UserError if it is not a run directory."""
     from animata import config as config_mod
-    from animata.run import resume_command
     run_dir = Path(run_dir)
     if not run_dir.is_dir():
         raise UserError(f"{run_dir} is not a directory")
@@ -89,7 +88,7 @@ def status(run_dir: Path) -> dict:
         raise UserError(f"{run_dir / 'config.toml'} cannot be read ({e})") from None
     rows = _history(run_dir / "history.csv")
     done = len(rows)
-    target = max(cfg.run.generations, done)  # a resume may have asked for more than config.toml says
+    target = max(_target(run_dir, cfg.run.generations), done)
     secs = [_float(r.get("seconds")) for r in rows]
     recent = [s for s in secs[-5:] if math.isfinite(s)]
     per_gen = sum(recent) / len(recent) if recent else None
@@ -125,7 +124,24 @@ def status(run_dir: Path) -> dict:
             "seconds_per_generation": per_gen, "seconds_left": left if state in ("running", "stopped", "unknown") else 0.0 if
             state == "finished" else None,
             "last_generation_s_ago": since, "writer": holder,
-            "resume": resume_command(cfg, run_dir) if state in ("stopped", "unknown") else None}
+            "resume": _resume(cfg, run_dir, target) if state in ("stopped", "unknown") else None}
+
+
+def _target(run_dir: Path, stored: int) -> int:
+    """The generations the run aims at: the last checkpoint's (a resume may have changed it with
+    --generations), else config.toml's."""
+    try:
+        g = json.loads((run_dir / "checkpoint.json").read_text())["meta"]["generations"]
+    except (OSError, ValueError, KeyError, TypeError):
+        return stored
+    return g if isinstance(g, int) and g >= 1 else stored
+
+
+def _resume(cfg, run_dir: Path, target: int) -> str:
+    import dataclasses
+    from animata.run import resume_command
+    return resume_command(dataclasses.replace(cfg, run=dataclasses.replace(cfg.run, generations=target)), run_dir,
+                          cfg.run.generations)
 
 
 def text(s: dict) -> str:

@@ -152,6 +152,7 @@ def cases(t: Path, run: Path) -> list[tuple[str, list, str]]:
         ("population too large for memory", [*ev, "--population", str(10**7), *force], "GiB is available"),
         ("render a directory that is not a run", ["render", t], "is not an animata run directory"),
         ("analyze a directory that is not a run", ["analyze", t], "is not an animata run directory"),
+        ("status of a directory that is not a run", ["status", t], "is not an animata run directory"),
     ]
 
 

@@ -28,7 +28,7 @@ def headline(r: dict, obstacles: bool = False) -> dict:
         return float(sum(v) / len(v)) if v else None
 
     h = {"pattern": r["pattern"], "pattern_name": r["pattern_name"],
-         "gait": cs[0]["gait"] if len(cs) == 1 else "/".join(c["gait"] for c in cs),
+         "gait": "/".join(dict.fromkeys(c["gait"] for c in cs)),  # each gait once, in creature order
          "speed_bl_s": mean("speed_bl_s"), "toward_bl": mean("toward_bl"),
          "heading_error_final_deg": mean("heading_error_final_deg"),
          "pattern_fitness": r.get("pattern_fitness"), "flee": r.get("flee")}
@@ -129,6 +129,9 @@ def text(data: dict, open_: list[str] | None = None) -> str:
         ratio = f", x{fb / f0:.3g}" if fb is not None and f0 and f0 > 0 else ""
         head += f" (generation 0's best {_f(f0, '.5g')}{ratio})"
     lines = [head]
+    if data["best"] and data["best"][0].get("creatures"):
+        lines.append(f"  ({data['best'][0]['creatures']} creatures: their gaits, mean speed, displacement and heading "
+                     f"error, contacts summed)")
     for i, h in enumerate(data["best"]):
         lines.append(f"  pattern {h['pattern_name']:<3} {row(h)}")
         if g0:

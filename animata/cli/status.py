@@ -159,7 +159,10 @@ def text(s: dict) -> str:
     w = s["writer"]
     if s["state"] == "running":
         who = f"pid {w.get('pid')}" + (f" on {w['host']}" if w.get("host") else "")
-        since = f" since {w['started']}" if w.get("started") else ""
+        started = w.get("started")
+        if isinstance(started, (int, float)) and not isinstance(started, bool):  # unix time
+            started = time.strftime("%Y-%m-%d %H:%M:%S", time.localtime(started))
+        since = f" since {started}" if started else ""
         cmd = f": {w['command']}" if w.get("command") else ""
         ago = (f"; last generation finished {duration(s['last_generation_s_ago'])} ago"
                if s["last_generation_s_ago"] is not None else "")

@@ -96,12 +96,14 @@ def blender_command_exists() -> bool:
 
 
 def open_lines(run_dir: Path, products: dict | None = None) -> list[str]:
-    """How to open each product: those in `products` (render's {name: path}), else the default
-    files found in run_dir."""
+    """How to open each product: those in `products` (render's {name: path}; a product it did not
+    name, such as one it kept, is taken from run_dir's default file if there is one), all the
+    default files found in run_dir with None, nothing with {}."""
     import shlex
     run_dir = Path(run_dir)
-    if products is None:
-        products = {k: str(run_dir / v) for k, v in PRODUCTS.items() if (run_dir / v).exists()}
+    if products is None or products:
+        on_disk = {k: str(run_dir / v) for k, v in PRODUCTS.items() if (run_dir / v).exists()}
+        products = {**on_disk, **(products or {})}
     ok = {k: v for k, v in products.items() if k in PRODUCTS and isinstance(v, str)
           and not v.startswith(("error:", "skipped:")) and v != "in memory"}
     lines = []

@@ -21,6 +21,9 @@ def add_parser(sub) -> None:
     p.add_argument("--skip", type=float, default=1.0, metavar="S",
                    help="seconds of start-up left out of the gait metrics (default 1)")
     p.add_argument("--save", metavar="NPZ", help="also save the replayed trajectory")
+    p.add_argument("--sensitivity", action="store_true",
+                   help="are the eyes connected? light-bearing probes of the best genome and of random "
+                        "genomes, and the best genome at start bearings it never trained on (seeing vs blind)")
     p.add_argument("--json", action="store_true", help="print JSON")
     p.add_argument("--no-progress", action="store_true", help="no progress line (with --all-patterns)")
     p.set_defaults(func=run)
@@ -72,14 +75,20 @@ def _gait_lines(c: dict, indent: str = "  ") -> list[str]:
     if "heading_error_mean_deg" in c:
         lines.append(f"{indent}heading error      mean {_f(c['heading_error_mean_deg'], '.0f')} deg,"
                      f" final {_f(c['heading_error_final_deg'], '.0f')} deg")
+    if w.get("reason"):
+        lines.append(f"{indent}body wave          not measured: {w['reason']}")
+    else:
+        lines += [
+            f"{indent}body frequency     {_f(w.get('frequency_hz'), '.2f')} Hz (peak shared by"
+            f" {_f(100 * w['shared_by'] if w.get('shared_by') is not None else None, '.0f')}% of spine joints),"
+            f" stride {_f(c.get('stride_bl_per_cycle'), '.3f')} BL/cycle",
+            f"{indent}body wave          {w.get('wave')}: {_f(w.get('waves_per_body_length'), '.2f')} waves/body"
+            f" length, collinearity {_f(w.get('collinearity'), '.2f')}",
+            f"{indent}spine lags (deg)   [{lags}] (positive: head leads)",
+        ]
     lines += [
-        f"{indent}body frequency     {_f(w.get('frequency_hz'), '.2f')} Hz (peak shared by"
-        f" {_f(100 * w['shared_by'] if w.get('shared_by') is not None else None, '.0f')}% of spine joints),"
-        f" stride {_f(c.get('stride_bl_per_cycle'), '.3f')} BL/cycle",
-        f"{indent}body wave          {w.get('wave')}: {_f(w.get('waves_per_body_length'), '.2f')} waves/body length,"
-        f" collinearity {_f(w.get('collinearity'), '.2f')}",
-        f"{indent}spine lags (deg)   [{lags}] (positive: head leads)",
-        f"{indent}duty factors       {duty} (touchdowns {_f(c.get('touchdowns_hz'), '.2f')}/s per foot)",
+        f"{indent}duty factors       {duty or 'n/a (no foot* geoms)'}"
+        f" (touchdowns {_f(c.get('touchdowns_hz'), '.2f')}/s per foot)",
         f"{indent}under water        {_f(100 * c.get('submerged_fraction', 0), '.0f')}% of frames (head S_P = 1)",
     ]
     if "cost_of_transport" in c:
@@ -101,6 +110,9 @@ def text_report(r: dict) -> str:
         lines.append("(optical sensors zeroed)")
     if r.get("blind_to_others"):
         lines.append("(other creatures not perceived)")
+    if r.get("gait_from_s") is not None:
+        lines.append(f"(speed: centre of mass, net displacement over the whole episode / duration / body length;"
+                     f" gait metrics and duty factors from t = {r['gait_from_s']:g} s; docs/scenarios.md)")
     for c in r["creatures"]:
         lines.append(f"creature {c['creature']}:")
         lines += _gait_lines(c)
@@ -122,6 +134,9 @@ def run(args) -> int:
     from animata.errors import UserError
     if args.steps is not None and args.steps < 10:
         raise UserError(f"--steps must be >= 10, got {args.steps}")
+    if args.sensitivity:
+        from animata.cli.sensitivity import run_sensitivity
+        return run_sensitivity(args)
     if args.all_patterns:
         from animata.replay import load_run
         from animata.world import scenario as scenario_mod

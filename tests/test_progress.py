@@ -18,7 +18,7 @@ EVOLVE = [sys.executable, "-m", "animata", "evolve", "ground", "--preset", "quic
           "--no-render", "--seed", "0"]
 
 
-def _in_terminal(argv, env, timeout=300) -> tuple[int, str]:
+def _in_terminal(argv, env, timeout=600) -> tuple[int, str]:
     """Run argv with stdout and stderr on a pseudo-terminal of 120 x 30; return (rc, output)."""
     master, slave = pty.openpty()
     fcntl.ioctl(slave, termios.TIOCSWINSZ, struct.pack("HHHH", 30, 120, 0, 0))
@@ -41,15 +41,16 @@ def _in_terminal(argv, env, timeout=300) -> tuple[int, str]:
 
 
 def test_live_line_advances_within_one_generation(tmp_path):
-    # one generation of 8 x 4 simulations x 1200 control steps (20 s simulated): several seconds on
-    # any machine, redrawn every 0.05 s
-    env = dict(os.environ, ANIMATA_PROGRESS_INTERVAL="0.05")
-    rc, out = _in_terminal(EVOLVE + ["--generations", "1", "--steps", "1200", "--out", str(tmp_path / "r")], env)
+    # one generation of 8 x 4 simulations x 300 control steps (5 s simulated): a few seconds on 2
+    # free cores (longer on a busy machine, with more redraws), redrawn every 0.02 s
+    env = dict(os.environ, ANIMATA_PROGRESS_INTERVAL="0.02")
+    rc, out = _in_terminal(EVOLVE + ["--generations", "1", "--steps", "300", "--out", str(tmp_path / "r")], env,
+                           timeout=1200)
     assert rc == 0, out[-2000:]
-    frames = re.findall(r"gen 0 \(1/1\) +\d+%\|[^|]*\| ([\d.]+)/20 s simulated, gen (\S+) left, run (\S+) left, "
+    frames = re.findall(r"gen 0 \(1/1\) +\d+%\|[^|]*\| ([\d.]+)/5 s simulated, gen (\S+) left, run (\S+) left, "
                         r"(\S+) steps/s", out)
     done = [float(f[0]) for f in frames]
-    inside = sorted(set(d for d in done if 0 < d < 20))
+    inside = sorted(set(d for d in done if 0 < d < 5))
     assert len(inside) >= 3, f"the line moved {len(inside)} times inside the generation: {frames[:5]}"
     assert done == sorted(done), "simulated seconds went backwards within the generation"
     # the estimates are numbers once the generation has started

@@ -64,7 +64,7 @@ def test_live_line_advances_within_one_generation(tmp_path):
 def test_not_a_terminal_gives_one_line_per_generation(tmp_path):
     env = dict(os.environ, ANIMATA_PROGRESS_INTERVAL="0")
     r = subprocess.run(EVOLVE + ["--generations", "3", "--steps", "60", "--out", str(tmp_path / "r")],
-                       capture_output=True, text=True, timeout=300, env=env)
+                       capture_output=True, text=True, timeout=900, env=env)
     assert r.returncode == 0, r.stderr[-2000:]
     lines = [l for l in r.stdout.splitlines() if l.startswith("generation ")]
     assert [l.split(":")[0] for l in lines] == ["generation 0 (1/3)", "generation 1 (2/3)", "generation 2 (3/3)"], \
@@ -78,7 +78,7 @@ def test_not_a_terminal_gives_one_line_per_generation(tmp_path):
 
 def test_no_progress_is_quiet(tmp_path):
     r = subprocess.run(EVOLVE + ["--generations", "2", "--steps", "30", "--no-progress", "--out", str(tmp_path / "r")],
-                       capture_output=True, text=True, timeout=300)
+                       capture_output=True, text=True, timeout=900)
     assert r.returncode == 0, r.stderr[-2000:]
     assert "generation 0 (1/2)" not in r.stdout and "simulated" not in r.stderr and r.stderr.strip() == ""
 

@@ -193,6 +193,7 @@ def cases(t: Path, run: Path) -> list[tuple[str, list, str]]:
          "is not writable"),
         ("render a directory that is not a run", ["render", t], "is not an animata run directory"),
         ("analyze a directory that is not a run", ["analyze", t], "is not an animata run directory"),
+        ("status of a directory that is not a run", ["status", t], "is not an animata run directory"),
     ]
 
 

@@ -18,6 +18,7 @@ COMMANDS = {
     "compare": "compare",
     "model": "model",
     "scenarios": "scenarios",
+    "status": "status",
 }
 
 

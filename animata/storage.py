@@ -120,10 +120,25 @@ def save_checkpoint(run_dir: Path, state: dict, meta: dict) -> None:
     text = json.dumps(doc, indent=1)
     run_dir = Path(run_dir)
     nxt = run_dir / NEXT_NPZ
+    if nxt.is_file():  # a crash between an earlier commit and its rename: finish that commit first,
+        _finish_commit(run_dir)  # or the write below would destroy the only copy of its arrays
     atomic_write(nxt, blob)
     atomic_write_text(run_dir / "checkpoint.json", text)  # commit point
     os.replace(nxt, run_dir / "checkpoint.npz")
     _fsync_dir(run_dir)
+
+
+def _finish_commit(run_dir: Path) -> None:
+    """checkpoint.next.npz left by a crash: rename it over checkpoint.npz if it is the arrays the
+    committed checkpoint.json names (otherwise it is a stale, uncommitted write: leave it)."""
+    nxt = run_dir / NEXT_NPZ
+    try:
+        sha = json.loads((run_dir / "checkpoint.json").read_bytes()).get("sha256")
+    except (OSError, ValueError, UnicodeDecodeError, AttributeError):
+        return
+    if sha and hashlib.sha256(nxt.read_bytes()).hexdigest() == sha:
+        os.replace(nxt, run_dir / "checkpoint.npz")
+        _fsync_dir(run_dir)
 
 
 def load_checkpoint(run_dir: Path) -> tuple[dict, dict]:

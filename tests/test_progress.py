@@ -18,8 +18,9 @@ EVOLVE = [sys.executable, "-m", "animata", "evolve", "ground", "--preset", "quic
           "--no-render", "--seed", "0"]
 
 
-def _in_terminal(argv, env, timeout=600) -> tuple[int, str]:
-    """Run argv with stdout and stderr on a pseudo-terminal of 120 x 30; return (rc, output)."""
+def _in_terminal(argv, env, timeout=600, until: bytes | None = None) -> tuple[int, str]:
+    """Run argv with stdout and stderr on a pseudo-terminal of 120 x 30; return (rc, output).
+    With `until`, the process is killed once that text has appeared (rc is then 0)."""
     master, slave = pty.openpty()
     fcntl.ioctl(slave, termios.TIOCSWINSZ, struct.pack("HHHH", 30, 120, 0, 0))
     p = subprocess.Popen(argv, stdin=subprocess.DEVNULL, stdout=slave, stderr=slave, env=env, close_fds=True)
@@ -33,6 +34,11 @@ def _in_terminal(argv, env, timeout=600) -> tuple[int, str]:
         if not data:
             break
         chunks.append(data)
+        if until is not None and until in b"".join(chunks):
+            p.kill()
+            p.wait()
+            os.close(master)
+            return 0, b"".join(chunks).decode("utf-8", "replace")
         if time.monotonic() - t0 > timeout:
             p.kill()
             break
@@ -44,8 +50,9 @@ def test_live_line_advances_within_one_generation(tmp_path):
     # one generation of 8 x 4 simulations x 300 control steps (5 s simulated): a few seconds on 2
     # free cores (longer on a busy machine, with more redraws), redrawn every 0.02 s
     env = dict(os.environ, ANIMATA_PROGRESS_INTERVAL="0.02")
+    # stopped once the generation is over: the closing summary after it is tested in test_summary.py
     rc, out = _in_terminal(EVOLVE + ["--generations", "1", "--steps", "300", "--out", str(tmp_path / "r")], env,
-                           timeout=1200)
+                           timeout=1200, until=b"best fitness")
     assert rc == 0, out[-2000:]
     frames = re.findall(r"gen 0 \(1/1\) +\d+%\|[^|]*\| ([\d.]+)/5 s simulated, gen (\S+) left, run (\S+) left, "
                         r"(\S+) steps/s", out)

@@ -221,3 +221,33 @@ def test_absurd_population_is_refused_before_allocating():
     assert resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - before < 200 * 1024  # KiB: nothing big
     small = config.build("paper", None, {"ga": {"population": 8}})
     assert 0 < estimate_memory(small, w) < 2**30
+
+
+def test_a_save_after_a_crash_between_commit_and_rename_keeps_the_committed_checkpoint(tmp_path, monkeypatch):
+    """Crash 1 lands after checkpoint.json (generation 2) is committed but before its arrays are
+    renamed into place; the next save (generation 3) then crashes before its own commit. What is
+    on disk must still load as generation 2, whose arrays then exist only as checkpoint.next.npz
+    unless the second save finished the first commit before writing its own arrays."""
+    from animata import storage
+    save_checkpoint(tmp_path, _state(1), {"generation": 1})
+    real_replace = storage.os.replace
+
+    def crash_on_rename(src, dst):
+        if str(src).endswith(storage.NEXT_NPZ):
+            raise KeyboardInterrupt  # the process dies here
+        return real_replace(src, dst)
+    monkeypatch.setattr(storage.os, "replace", crash_on_rename)
+    with pytest.raises(KeyboardInterrupt):
+        save_checkpoint(tmp_path, _state(2), {"generation": 2})
+    monkeypatch.setattr(storage.os, "replace", real_replace)
+    real_text = storage.atomic_write_text
+
+    def crash_on_commit(path, text):
+        raise KeyboardInterrupt
+    monkeypatch.setattr(storage, "atomic_write_text", crash_on_commit)
+    with pytest.raises(KeyboardInterrupt):
+        save_checkpoint(tmp_path, _state(3), {"generation": 3})
+    monkeypatch.setattr(storage, "atomic_write_text", real_text)
+    got, meta = load_checkpoint(tmp_path)
+    assert meta["generation"] == 2
+    _same(_state(2), got)

@@ -155,17 +155,18 @@ def load_run(run_dir: Path):
     return cfg, best
 
 
-def replay_run(run_dir: Path, pattern: int = 0) -> tuple[mujoco.MjModel, Trajectory]:
+def replay_run(run_dir: Path, pattern: int = 0, steps: int | None = None) -> tuple[mujoco.MjModel, Trajectory]:
+    """The run's best genome in ``pattern`` for ``steps`` control steps (default: the run's episode)."""
     from animata.run import world_for
     cfg, best = load_run(run_dir)
     world = world_for(cfg, Path(run_dir))
     n = len(world.scenario.patterns)
     if not 0 <= pattern < n:
         raise UserError(f"--pattern must be in [0, {n - 1}] for scenario {world.scenario.name}, got {pattern}")
-    check_replay_memory(world, cfg.episode.steps)
+    check_replay_memory(world, steps or cfg.episode.steps)
     meta = {"generation": best["generation"], "fitness": best["fitness"], "optimizer": best.get("optimizer", "ga"),
             "run_dir": str(run_dir)}
     if cfg.run.creature:  # the original file's name, not the run's copy creature.xml
         meta["creature"] = Path(cfg.run.creature).name
-    traj, _ = simulate_genome(world, cfg, best["genome"], pattern, meta=meta)
+    traj, _ = simulate_genome(world, cfg, best["genome"], pattern, steps=steps, meta=meta)
     return world.model, traj

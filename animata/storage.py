@@ -88,6 +88,30 @@ def atomic_path(path: Path):
     _fsync_dir(path.parent)
 
 
+@contextlib.contextmanager
+def atomic_dir(path: Path):
+    """Like :func:`atomic_path` for a folder: yield an empty temporary folder beside `path`; when
+    the block completes, the old `path` (if any) is replaced by it; on any exception it is removed
+    and the old `path` stays as it was."""
+    import shutil
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent))
+    try:
+        yield tmp
+        old = None
+        if path.exists():
+            old = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".old", dir=path.parent))
+            os.replace(path, old / path.name)
+        os.replace(tmp, path)
+        if old is not None:
+            shutil.rmtree(old, ignore_errors=True)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    _fsync_dir(path.parent)
+
+
 def _jsonable(v):
     if isinstance(v, np.generic):
         v = v.item()

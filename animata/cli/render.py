@@ -1,8 +1,10 @@
 """`animata render DIR`: replay a run's best genome and turn it into video, viewer, glTF and plots."""
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
+DEFAULT_RESOLUTION = "1280x720"
 DEFAULTS = {"video": "best.mp4", "html": "viewer.html", "gltf": "best.glb", "plots": "plots"}
 
 
@@ -17,6 +19,29 @@ def add_parser(sub) -> None:
     p.add_argument("--gltf", type=Path, metavar="PATH", help=f"glTF binary path (default DIR/{DEFAULTS['gltf']})")
     p.add_argument("--plots", type=Path, metavar="DIR", help=f"plots folder (default DIR/{DEFAULTS['plots']})")
     p.add_argument("--no-video", action="store_true", help="skip the video (the slowest product)")
+    v = p.add_argument_group("video (and PNG sequence) options")
+    v.add_argument("--resolution", metavar="WxH", default=None,
+                   help="frame size in pixels, even numbers (default 1280x720, or $ANIMATA_RESOLUTION; "
+                        "1920x1080 for full HD)")
+    v.add_argument("--fps", metavar="F", help="frames per second (default 30, or the control rate if lower)")
+    v.add_argument("--camera", metavar="KIND", default="follow",
+                   help="follow (default: beside the creature, turning with nothing), fixed (one shot of the "
+                        "whole path), top (straight down, following), orbit (following, circling 30 deg/s)")
+    v.add_argument("--steps", metavar="N", help="replay N control steps (default: the training episode's); "
+                                                "longer than training shows what the behaviour does next")
+    v.add_argument("--duration", metavar="S", help="replay S seconds (instead of --steps)")
+    v.add_argument("--patterns", metavar="all|K,K,...",
+                   help="the video shows these start patterns one after the other, each opening with its "
+                        "title (default: --pattern only); the other products show --pattern")
+    v.add_argument("--samples", metavar="N", default="4",
+                   help="multisample anti-aliasing samples per pixel (default 4, 0 off)")
+    sh = v.add_mutually_exclusive_group()
+    sh.add_argument("--shadows", dest="shadows", action="store_const", const=True, default=None,
+                    help="every light casts shadows (slower: about 3x on a software renderer)")
+    sh.add_argument("--no-shadows", dest="shadows", action="store_const", const=False,
+                    help="no light casts shadows (default: the world's lights as written)")
+    v.add_argument("--frames", type=Path, metavar="DIR",
+                   help="also write every video frame as DIR/frame_00000.png ... (with --no-video: only them)")
     p.add_argument("--force", action="store_true", help="overwrite existing output files")
     p.add_argument("--quiet", action="store_true", help="no progress output")
     p.set_defaults(func=run)
@@ -33,6 +58,7 @@ def run(args) -> int:
         raise UserError(f"{run_dir} is not a run directory")
     from animata.replay import load_run
     cfg, _ = load_run(run_dir)  # not a run: refused before anything else
+    vopts, steps, patterns = video_options(args, cfg)
     # absolute paths: render_products reads relative ones as relative to the run directory
     paths = {k: (Path(getattr(args, k)).resolve() if getattr(args, k) is not None else run_dir.resolve() / v)
              for k, v in DEFAULTS.items()}
@@ -41,11 +67,18 @@ def run(args) -> int:
     wanted = {k: p for k, p in paths.items() if p is not None}
     for k, p in wanted.items():
         _check_writable(p if k == "plots" else p.parent, p)
+    frames_dir = Path(args.frames).resolve() if getattr(args, "frames", None) is not None else None
+    if frames_dir is not None:
+        _check_writable(frames_dir, frames_dir)
+        if frames_dir.is_dir() and any(frames_dir.iterdir()) and not args.force:
+            raise UserError(f"refusing to overwrite {frames_dir} (use --force)")
+        vopts["frames_dir"] = frames_dir
     from animata.render import integrity
-    from animata.render.video import expected_frames
+    from animata.render.video import video_frames
     history = run_dir / "history.csv"
     plot_names = ["joint_angles", "cpg", "trajectory", "footfall"] + (["fitness"] if history.is_file() else [])
-    frames = expected_frames(cfg.episode.steps + 1, cfg.episode.control_hz)
+    n_pat = len(patterns) if patterns else 1
+    frames = n_pat * video_frames((steps or cfg.episode.steps) + 1, cfg.episode.control_hz, vopts.get("fps"))
     done = {k for k, p in wanted.items()
             if integrity.complete(k, p, video_frames=frames, plot_names=plot_names)}
     if not args.force and done:
@@ -61,14 +94,17 @@ def run(args) -> int:
 
     lock = rundir_lock.acquire(run_dir)
     try:
-        model, traj = replay_run(run_dir, args.pattern)
+        model, traj = replay_run(run_dir, args.pattern, steps)
+        trajs = None
+        if patterns and paths["video"] is not None or patterns and frames_dir is not None:
+            trajs = [traj if k == args.pattern else replay_run(run_dir, k, steps)[1] for k in patterns]
         if traj.meta.get("unstable"):
             import sys
             print(f"animata: warning: the replay of {run_dir} is unstable (MuJoCo warned, or the genome is not "
                   "finite): the products show a diverged, reset simulation", file=sys.stderr, flush=True)
         res = render_products(model, traj, run_dir, video=paths["video"], html=paths["html"], gltf=paths["gltf"],
                               plots=paths["plots"], history_csv=history if history.is_file() else None,
-                              progress=not args.quiet)
+                              progress=not args.quiet, video_options=vopts, video_trajs=trajs)
     finally:
         rundir_lock.release(lock)
     failed = [k for k, v in res.items() if isinstance(v, str) and v.startswith("error:")]
@@ -76,6 +112,79 @@ def run(args) -> int:
         if isinstance(v, str) and not k.startswith("plots/"):
             print(f"{k:>6}: {v}")
     return 1 if failed else 0
+
+
+def _parse_number(name: str, text, kind=float):
+    from animata.errors import UserError
+    try:
+        v = kind(text)
+    except (TypeError, ValueError):
+        raise UserError(f"{name} must be {'an integer' if kind is int else 'a number'}, got {text!r}") from None
+    if kind is float and not math.isfinite(v):
+        raise UserError(f"{name} must be a finite number, got {text!r}")
+    return v
+
+
+def video_options(args, cfg) -> tuple[dict, int | None, list[int] | None]:
+    """(render_video options, replay steps or None, patterns of the stitched video or None) from the
+    command line; UserError (one line) for anything out of range, before anything is written."""
+    import re
+
+    from animata.config import MAX_COUNT
+    from animata.errors import UserError
+    from animata.render.video import CAMERAS
+    import os
+    res = getattr(args, "resolution", None) or os.environ.get("ANIMATA_RESOLUTION") or DEFAULT_RESOLUTION
+    m = re.fullmatch(r"\s*(\d+)\s*[xX]\s*(\d+)\s*", str(res))
+    if not m:
+        raise UserError(f"--resolution must be WIDTHxHEIGHT in pixels (e.g. 1280x720), got {res!r}")
+    w, h = int(m.group(1)), int(m.group(2))
+    if not (16 <= w <= 7680 and 16 <= h <= 4320):
+        raise UserError(f"--resolution must be between 16x16 and 7680x4320, got {w}x{h}")
+    if w % 2 or h % 2:
+        raise UserError(f"--resolution must be even in both directions (H.264 yuv420p), got {w}x{h}")
+    fps = getattr(args, "fps", None)
+    if fps is not None:
+        fps = _parse_number("--fps", fps)
+        if not 0 < fps <= 240:
+            raise UserError(f"--fps must be in (0, 240], got {fps:g}")
+    camera = getattr(args, "camera", "follow") or "follow"
+    if camera not in CAMERAS:
+        raise UserError(f"--camera must be one of {', '.join(CAMERAS)}, got {camera!r}")
+    samples = _parse_number("--samples", getattr(args, "samples", "4"), int)
+    if not 0 <= samples <= 16:
+        raise UserError(f"--samples must be in [0, 16], got {samples}")
+    steps = None
+    if getattr(args, "steps", None) is not None and getattr(args, "duration", None) is not None:
+        raise UserError("give --steps or --duration, not both")
+    if getattr(args, "steps", None) is not None:
+        steps = _parse_number("--steps", args.steps, int)
+    elif getattr(args, "duration", None) is not None:
+        dur = _parse_number("--duration", args.duration)
+        if dur <= 0:
+            raise UserError(f"--duration must be > 0 seconds, got {dur:g}")
+        steps = int(round(dur * cfg.episode.control_hz))
+        if steps < 10:
+            raise UserError(f"--duration {dur:g} s is under 10 control steps at {cfg.episode.control_hz:g} Hz")
+    if steps is not None and not 10 <= steps <= MAX_COUNT:
+        raise UserError(f"--steps must be in [10, {MAX_COUNT}], got {steps}")
+    patterns = None
+    spec = getattr(args, "patterns", None)
+    if spec is not None:
+        from animata.world import scenario as scenario_mod
+        n = len(scenario_mod.load(cfg.run.scenario).patterns)
+        if str(spec).strip().lower() == "all":
+            patterns = list(range(n))
+        else:
+            try:
+                patterns = [int(x) for x in str(spec).split(",")]
+            except ValueError:
+                raise UserError(f"--patterns must be 'all' or pattern numbers like 0,2, got {spec!r}") from None
+            bad = [k for k in patterns if not 0 <= k < n]
+            if bad or not patterns:
+                raise UserError(f"--patterns: scenario {cfg.run.scenario} has patterns 0..{n - 1}, got {spec!r}")
+    return ({"width": w, "height": h, "fps": fps, "camera": camera, "samples": samples,
+             "shadows": getattr(args, "shadows", None)}, steps, patterns)
 
 
 def _check_writable(folder: Path, target: Path) -> None:
@@ -97,5 +206,7 @@ def render_run(run_dir: Path, pattern: int = 0, force: bool = False, progress: b
     """What `animata evolve` calls at the end: the default products of `animata render DIR`."""
     import argparse
     args = argparse.Namespace(dir=Path(run_dir), pattern=pattern, video=None, html=None, gltf=None, plots=None,
-                              no_video=False, force=force, quiet=not progress)
+                              no_video=False, force=force, quiet=not progress, resolution=None, fps=None,
+                              camera="follow", steps=None, duration=None, patterns=None, samples="4",
+                              shadows=None, frames=None)
     return run(args)

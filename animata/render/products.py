@@ -21,7 +21,8 @@ def _resolve(p: Path | str | None, out_dir: Path) -> Path | None:
 
 
 def render_products(model, traj, out_dir: Path, *, video: Path | None, html: Path | None, gltf: Path | None,
-                    plots: Path | None, history_csv: Path | None, progress: bool = True) -> dict:
+                    plots: Path | None, history_csv: Path | None, progress: bool = True,
+                    video_options: dict | None = None, video_trajs: list | None = None) -> dict:
     """Write each product whose path is not None; relative paths are taken inside ``out_dir``.
 
     Returns ``{product: path}`` for every requested product, where a product that could not be
@@ -29,7 +30,10 @@ def render_products(model, traj, out_dir: Path, *, video: Path | None, html: Pat
     still written). ``plots`` is a folder; its figures are listed as ``"plots/<name>"``. A video
     without a headless OpenGL backend is skipped with one line, also printed to stderr. With
     ``progress`` a tqdm bar (video) and one line per product go to stderr. Timings (seconds)
-    are under ``"seconds"``.
+    are under ``"seconds"``. ``video_options`` go to :func:`animata.render.video.render_video`
+    (width, height, fps, camera, samples, shadows, frames_dir); ``video_trajs``: the video shows
+    these trajectories one after the other (``--patterns all``) instead of ``traj``. With
+    ``video`` None and a ``frames_dir`` option only the PNG sequence is written.
     """
     out_dir = Path(out_dir)
     out: dict = {}
@@ -84,20 +88,28 @@ def render_products(model, traj, out_dir: Path, *, video: Path | None, html: Pat
         out["plots"] = str(plots) if good else "error: no plot could be drawn"
         seconds["plots"] = round(time.perf_counter() - t0, 3)
         say(f"plots: {out['plots']} ({len(good)}/{len(res)} figures)")
-    if video is not None:
+    vopts = dict(video_options or {})
+    if video is not None or vopts.get("frames_dir"):
         from animata.render.video import NoGLError, render_video
 
         gl.setup()
         t0 = time.perf_counter()
         try:
-            out["video"] = render_video(model, traj, video, progress=progress)["path"]
-            say(f"video: {out['video']}")
+            r = render_video(model, video_trajs or traj, video, progress=progress, **vopts)
+            if video is not None:
+                out["video"] = r["path"]
+                say(f"video: {out['video']}")
+            if r.get("frames_dir"):
+                out["frames"] = r["frames_dir"]
+                say(f"frames: {r['frames']} PNGs in {r['frames_dir']}")
         except NoGLError as e:
-            out["video"] = f"skipped: no video: {e}"
-            print(f"animata: {out['video']}", file=sys.stderr, flush=True)
+            key = "video" if video is not None else "frames"
+            out[key] = f"skipped: no video: {e}"
+            print(f"animata: {out[key]}", file=sys.stderr, flush=True)
         except Exception as e:  # noqa: BLE001
-            out["video"] = f"error: {type(e).__name__}: {e}"
-            say(f"video: {out['video']}")
+            key = "video" if video is not None else "frames"
+            out[key] = f"error: {type(e).__name__}: {e}"
+            say(f"{key}: {out[key]}")
         seconds["video"] = round(time.perf_counter() - t0, 3)
     out["seconds"] = seconds
     return out

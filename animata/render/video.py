@@ -131,7 +131,7 @@ def _decorate(sc, mujoco, here, lights, L, water_z, far) -> None:
                   [here[0], here[1], float(water_z)], (0.2, 0.45, 0.85, 0.35))
 
 
-def _add_sun(sc, mujoco, here) -> None:
+def _add_sun(sc, mujoco, here, shadows: bool = False) -> None:
     """A directional light with shadows above the creature, for worlds that define no light."""
     if sc.nlight >= len(sc.lights):
         return
@@ -142,7 +142,7 @@ def _add_sun(sc, mujoco, here) -> None:
     lt.diffuse[:] = 0.65
     lt.ambient[:] = 0.12
     lt.specular[:] = 0.2
-    lt.castshadow = 0  # shadows triple the software-GL render time (measured); the headlight shades
+    lt.castshadow = int(shadows)  # off by default: shadows triple the software-GL render time (measured)
     lt.headlight = 0
     sc.nlight += 1
 
@@ -195,87 +195,228 @@ def follow_camera(m, traj, L: float) -> tuple[np.ndarray, float, float, float]:
     return _smooth(centre, traj.fps), float(distance), float(azimuth), -28.0
 
 
-def _render_in_process(model, traj, path: Path, width: int, height: int, max_fps: float, progress: bool) -> dict:
+CAMERAS = ("follow", "fixed", "top", "orbit")
+ORBIT_DEG_S = 30.0  # the orbit camera's turn rate (a full turn in 12 s)
+TITLE_S = 1.5  # --patterns all: each segment opens with its title over the first 1.5 s
+
+
+def frame_indices(n_traj_frames: int, traj_fps: float, fps: float | None = None, max_fps: float = 30.0) -> np.ndarray:
+    """Trajectory frames the video shows. ``fps`` None: every k-th frame (:func:`output_stride`);
+    else one frame per 1/fps s of the trajectory's time (nearest recorded frame), first to last."""
+    if fps is None:
+        return np.arange(0, n_traj_frames, output_stride(traj_fps, max_fps))
+    dur = (n_traj_frames - 1) / traj_fps
+    n = int(math.floor(dur * fps + 1e-9)) + 1
+    return np.minimum(np.round(np.arange(n) * traj_fps / fps).astype(int), n_traj_frames - 1)
+
+
+def video_frames(n_traj_frames: int, traj_fps: float, fps: float | None = None, max_fps: float = 30.0) -> int:
+    """How many frames a video of one trajectory (``n_traj_frames`` frames) holds."""
+    return len(frame_indices(n_traj_frames, traj_fps, fps, max_fps))
+
+
+def camera_path(m, traj, L: float, kind: str, idx: np.ndarray) -> tuple[np.ndarray, ...]:
+    """Per shown frame: lookat (N, 3), distance, azimuth and elevation (N,) of camera ``kind``.
+
+    follow: :func:`follow_camera`. fixed: one pose for the whole take, looking at the middle of
+    the path's bounding box from the follow camera's direction, far enough that the whole path
+    (plus the creature's reach) stays in view. top: straight down onto the follow point
+    (elevation -89.9 deg), x to the right. orbit: the follow camera turning ``ORBIT_DEG_S``
+    around the creature.
+    """
+    if kind not in CAMERAS:
+        raise ValueError(f"camera must be one of {', '.join(CAMERAS)}, got {kind!r}")
+    look, dist, az, el = follow_camera(m, traj, L)
+    look = look[idx]
+    n = len(idx)
+    t = traj.time[idx] - traj.time[0]
+    if kind == "fixed":
+        lo, hi = look.min(axis=0), look.max(axis=0)
+        centre = (lo + hi) / 2
+        half_fov = math.radians(float(m.vis.global_.fovy)) / 2
+        span = float(np.linalg.norm(hi - lo)) / 2
+        d = max(dist, dist + span / math.tan(0.8 * half_fov))
+        return np.repeat(centre[None], n, 0), np.full(n, d), np.full(n, az), np.full(n, -35.0)
+    if kind == "top":
+        return look, np.full(n, dist * 1.2), np.full(n, 90.0), np.full(n, -89.9)
+    if kind == "orbit":
+        return look, np.full(n, dist), az + ORBIT_DEG_S * t, np.full(n, el)
+    return look, np.full(n, dist), np.full(n, az), np.full(n, el)
+
+
+CREATURE_TINTS = [(0.85, 0.45, 0.15), (0.2, 0.45, 0.9), (0.3, 0.75, 0.3), (0.8, 0.3, 0.7), (0.9, 0.8, 0.2),
+                  (0.2, 0.75, 0.8), (0.6, 0.35, 0.2), (0.55, 0.55, 0.6)]
+
+
+def _tint_swarm(m) -> None:
+    """In a world of several creatures, each creature k gets its own colour (creature 0 keeps its own)."""
+    ks = creature_ids(m)
+    if len(ks) < 2:
+        return
+    for k in ks[1:]:
+        rgb = np.array(CREATURE_TINTS[k % len(CREATURE_TINTS)])
+        bodies = set(creature_bodies(m, k))
+        for g in range(m.ngeom):
+            if m.geom_bodyid[g] in bodies:
+                shade = float(np.mean(m.geom_rgba[g, :3])) / 0.6  # keep the file's light/dark parts
+                m.geom_rgba[g, :3] = np.clip(rgb * min(1.3, max(0.6, shade)), 0, 1)
+                m.geom_matid[g] = -1
+
+
+def _title(frame: np.ndarray, lines: list[str], font, alpha: float) -> np.ndarray:
+    """A centred title band (fading with ``alpha``)."""
+    from PIL import Image, ImageDraw
+
+    img = Image.fromarray(frame)
+    draw = ImageDraw.Draw(img, "RGBA")
+    h = font.size + 10 if hasattr(font, "size") else 20
+    H, W = frame.shape[:2]
+    top = H // 2 - h * len(lines) // 2
+    draw.rectangle([0, top - 12, W, top + h * len(lines) + 8], fill=(0, 0, 0, int(170 * alpha)))
+    for i, s in enumerate(lines):
+        w = draw.textlength(s, font=font)
+        draw.text(((W - w) / 2, top + i * h), s, fill=(255, 255, 255, int(255 * alpha)), font=font)
+    return np.asarray(img)
+
+
+def _segment_title(info: dict, k: int, n: int) -> list[str]:
+    name = info.get("pattern_name")
+    head = f"pattern {info.get('pattern', k)}" + (f"  {name}" if name else "") + (f"   ({k + 1} of {n})" if n > 1 else "")
+    fit = info.get("pattern_fitness") if info.get("pattern_fitness") is not None else info.get("fitness")
+    sub = "   ".join(s for s in (f"fitness {fit:.4g}" if isinstance(fit, (int, float)) else "",
+                                 f"speed {info['speed_bl_s']:.3f} BL/s" if "speed_bl_s" in info else "") if s)
+    return [head] + ([sub] if sub else [])
+
+
+DEFAULT_OPTIONS = {"width": 1280, "height": 720, "fps": None, "max_fps": 30.0, "camera": "follow", "samples": 4,
+                   "shadows": None, "frames_dir": None, "titles": None}
+
+
+def _render_in_process(model, trajs, path: Path | None, opts: dict, progress: bool) -> dict:
     import imageio_ffmpeg
     import mujoco
     from tqdm import tqdm
 
     if gl.in_process_backend() is None:
         raise NoGLError(gl.reason())
+    o = {**DEFAULT_OPTIONS, **opts}
+    width, height = int(o["width"]) // 2 * 2, int(o["height"]) // 2 * 2
     m = copy.copy(model)  # a real copy (mj_copyModel): the caller's model stays untouched
     m.vis.global_.offwidth = max(int(m.vis.global_.offwidth), width)
     m.vis.global_.offheight = max(int(m.vis.global_.offheight), height)
-    lights = light_list(m, traj)
+    m.vis.quality.offsamples = int(o["samples"])  # multisample anti-aliasing of the offscreen buffer
+    if o["shadows"] is not None:  # None: the world's lights as written (the added sun casts none)
+        m.light_castshadow[:] = int(bool(o["shadows"]))
+        if o["shadows"]:
+            m.vis.quality.shadowsize = max(int(m.vis.quality.shadowsize), 4096)
+    _tint_swarm(m)
+    traj0 = trajs[0]
+    lights0 = light_list(m, traj0)
+    for site in (L_["site"] for L_ in lights0 if L_["site"] >= 0):
+        m.site_rgba[site, 3] = 0.0  # the markers below replace the plain site spheres
     ks = creature_ids(m)
     root = root_body(m, ks[0]) if ks else 0
-    start = traj.xpos[0, root]
-    far = max([float(np.linalg.norm(L["pos"] - start)) for L in lights] + [10.0])
-    info = facts(m, traj)
-    L = info.get("body_length_m", 0.5)
-    # A light site 100 m away inflates the model's extent, which sets the shadow-map frustum and
-    # the clip planes: scale them to the creature instead (sharp shadows), keep far lights in view.
-    m.stat.extent = max(2.0, 6.0 * L)
-    m.vis.map.zfar = 2.5 * far / m.stat.extent
     grid = _floor_grid(m)
     if m.nlight == 0:  # the world defines no light: a brighter headlight plus a sun (below)
         m.vis.headlight.diffuse[:] = 0.45
         m.vis.headlight.ambient[:] = 0.25
+    font = _font(max(11, height // 36))
+    title_font = _font(max(14, height // 14))
+    segs = []
+    for k, traj in enumerate(trajs):
+        lights = light_list(m, traj)
+        start = traj.xpos[0, root]
+        far = max([float(np.linalg.norm(L["pos"] - start)) for L in lights] + [10.0])
+        info = facts(m, traj)
+        info.setdefault("pattern_name", traj.meta.get("pattern_name"))
+        info.setdefault("pattern_fitness", traj.meta.get("pattern_fitness"))
+        idx = frame_indices(len(traj.time), traj.fps, o["fps"], o["max_fps"])
+        segs.append((traj, lights, far, info, idx))
+    fps_out = float(o["fps"]) if o["fps"] is not None else traj0.fps / output_stride(traj0.fps, o["max_fps"])
+    L = segs[0][3].get("body_length_m", 0.5)
+    # A light site 100 m away inflates the model's extent, which sets the shadow-map frustum and
+    # the clip planes: scale them to the creature instead (sharp shadows), keep far lights in view.
+    m.stat.extent = max(2.0, 6.0 * L)
+    m.vis.map.zfar = 2.5 * max(s[2] for s in segs) / m.stat.extent
     d = mujoco.MjData(m)
-    stride = output_stride(traj.fps, max_fps)
-    idx = np.arange(0, len(traj.time), stride)
-    look, cam_dist, cam_az, cam_el = follow_camera(m, traj, L)
     cam = mujoco.MjvCamera()
     cam.type = mujoco.mjtCamera.mjCAMERA_FREE
-    cam.distance, cam.azimuth, cam.elevation = cam_dist, cam_az, cam_el
     opt = mujoco.MjvOption()
-    for site in (L_["site"] for L_ in lights if L_["site"] >= 0):
-        m.site_rgba[site, 3] = 0.0  # the markers below replace the plain site spheres
-    water_z = traj.meta.get("water_surface_z")
-    font = _font(max(11, height // 36))
-    head = " | ".join(f"{k} {info[k]}" for k in ("scenario", "pattern", "generation") if k in info)
-    fit = f"fitness {info['fitness']:.4g}" if isinstance(info.get("fitness"), (int, float)) else ""
-    spd = f"speed {info['speed_bl_s']:.3f} BL/s" if "speed_bl_s" in info else ""
-    duty = ("duty factor " + " ".join(f"{k.removeprefix('foot_')} {v:.2f}" for k, v in info["duty_factor"].items())
-            if info.get("duty_factor") else "")
-    fps_out = traj.fps / stride
+    water_z = traj0.meta.get("water_surface_z")
+    titles = o["titles"] if o["titles"] is not None else len(trajs) > 1
+    frames_dir = Path(o["frames_dir"]) if o["frames_dir"] else None
     t0 = time.perf_counter()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    from animata.storage import atomic_path
-    # ffmpeg writes a temporary file beside the target, renamed over it once complete: an
-    # interrupted or failed render leaves the previous video as it was
-    with atomic_path(path) as tmp:
-        # Frames stream into ffmpeg (no whole video in memory). quality 6 -> libx264 -crf 20; sizes are
-        # even, so macro_block_size=2 never rescales.
-        n = 0
+    from contextlib import ExitStack
+
+    from animata.storage import atomic_dir, atomic_path
+    n = 0
+    lines: list[str] = []
+    with ExitStack() as stack:
+        # ffmpeg writes a temporary file beside the target, renamed over it once complete: an
+        # interrupted or failed render leaves the previous video as it was (the PNG folder too)
+        tmp = None
+        if path is not None:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            tmp = stack.enter_context(atomic_path(path))
+        ftmp = stack.enter_context(atomic_dir(frames_dir)) if frames_dir is not None else None
         writer = renderer = None
         try:  # ffmpeg (its own process group: a Ctrl-C reaches only us) is stopped before the temp file goes
-            writer = imageio_ffmpeg.write_frames(str(tmp), (width, height), fps=fps_out, codec="libx264", quality=6,
-                                                 pix_fmt_out="yuv420p", macro_block_size=2, ffmpeg_log_level="error",
-                                                 output_params=["-movflags", "+faststart", "-metadata",
-                                                                 f"comment={caption_metadata(info)}"])
-            writer.send(None)
+            if tmp is not None:
+                # Frames stream into ffmpeg (no whole video in memory). quality 6 -> libx264 -crf 20; sizes
+                # are even, so macro_block_size=2 never rescales.
+                writer = imageio_ffmpeg.write_frames(str(tmp), (width, height), fps=fps_out, codec="libx264",
+                                                     quality=6, pix_fmt_out="yuv420p", macro_block_size=2,
+                                                     ffmpeg_log_level="error",
+                                                     output_params=["-movflags", "+faststart", "-metadata",
+                                                                    f"comment={caption_metadata(segs[0][3])}"])
+                writer.send(None)
             renderer = mujoco.Renderer(m, height, width, max_geom=max(10000, m.ngeom * 2 + 100))
-            for i in tqdm(idx, desc="video", unit="frame", disable=not progress, file=sys.stderr, leave=False):
-                d.qpos[:] = traj.qpos[i]
-                mujoco.mj_forward(m, d)
-                cam.lookat[:] = look[i]
-                renderer.update_scene(d, camera=cam, scene_option=opt)
-                _decorate(renderer.scene, mujoco, traj.xpos[i, root], lights, L, water_z, far)
-                if grid is not None:
-                    _add_grid(renderer.scene, mujoco, traj.xpos[i, root], grid[0], grid[1], L)
-                if m.nlight == 0:
-                    _add_sun(renderer.scene, mujoco, traj.xpos[i, root])
-                px = renderer.render()
-                lines = [s for s in (head, "   ".join(s for s in (fit, spd) if s), duty,
-                                     f"t = {traj.time[i] - traj.time[0]:6.2f} s") if s]
-                writer.send(np.ascontiguousarray(_caption(px, lines, font)))
-                n += 1
+            total = sum(len(s[4]) for s in segs)
+            bar = tqdm(total=total, desc="video", unit="frame", disable=not progress, file=sys.stderr, leave=False)
+            for k, (traj, lights, far, info, idx) in enumerate(segs):
+                look, dist, az, el = camera_path(m, traj, L, o["camera"], idx)
+                head = " | ".join(f"{key} {info[key]}" for key in ("scenario", "pattern", "generation") if key in info)
+                fit = f"fitness {info['fitness']:.4g}" if isinstance(info.get("fitness"), (int, float)) else ""
+                spd = f"speed {info['speed_bl_s']:.3f} BL/s" if "speed_bl_s" in info else ""
+                duty = ("duty factor " + " ".join(f"{a.removeprefix('foot_')} {v:.2f}"
+                                                  for a, v in info["duty_factor"].items())
+                        if info.get("duty_factor") else "")
+                title = _segment_title(info, k, len(segs)) if titles else None
+                for j, i in enumerate(idx):
+                    d.qpos[:] = traj.qpos[i]
+                    mujoco.mj_forward(m, d)
+                    cam.lookat[:] = look[j]
+                    cam.distance, cam.azimuth, cam.elevation = float(dist[j]), float(az[j]), float(el[j])
+                    renderer.update_scene(d, camera=cam, scene_option=opt)
+                    _decorate(renderer.scene, mujoco, traj.xpos[i, root], lights, L, water_z, far)
+                    if grid is not None:
+                        _add_grid(renderer.scene, mujoco, traj.xpos[i, root], grid[0], grid[1], L)
+                    if m.nlight == 0:
+                        _add_sun(renderer.scene, mujoco, traj.xpos[i, root], bool(o["shadows"]))
+                    px = renderer.render()
+                    lines = [s for s in (head, "   ".join(s for s in (fit, spd) if s), duty,
+                                         f"t = {traj.time[i] - traj.time[0]:6.2f} s") if s]
+                    px = _caption(px, lines, font)
+                    ts = traj.time[i] - traj.time[0]
+                    if title is not None and ts < TITLE_S:
+                        px = _title(px, title, title_font, min(1.0, 3.0 * (TITLE_S - ts) / TITLE_S))
+                    px = np.ascontiguousarray(px)
+                    if writer is not None:
+                        writer.send(px)
+                    if ftmp is not None:
+                        from PIL import Image
+                        Image.fromarray(px).save(ftmp / f"frame_{n:05d}.png", compress_level=3)
+                    n += 1
+                    bar.update(1)
+            bar.close()
         finally:
             if renderer is not None:
                 renderer.close()
             if writer is not None:
                 writer.close()
-    return {"path": str(path), "frames": n, "fps": fps_out, "width": width, "height": height,
+    return {"path": str(path) if path is not None else None, "frames": n, "fps": fps_out, "width": width,
+            "height": height, "camera": o["camera"], "samples": int(o["samples"]), "shadows": o["shadows"],
+            "segments": [len(s[4]) for s in segs], "frames_dir": str(frames_dir) if frames_dir else None,
             "seconds": round(time.perf_counter() - t0, 2), "backend": gl.in_process_backend(),
             "caption": lines[:-1] if n else []}
 
@@ -300,35 +441,59 @@ def read_metadata(path: str | Path) -> dict:
     return json.loads(m.group(1).replace("\\=", "=").replace("\\;", ";").replace("\\#", "#"))
 
 
-def render_video(model, traj, path: str | Path, *, width: int = 640, height: int = 480, max_fps: float = 30.0,
+def default_size() -> tuple[int, int]:
+    """(width, height) of a video when none is given: $ANIMATA_RESOLUTION (WxH) or 1280 x 720."""
+    import os
+    import re
+    m = re.fullmatch(r"\s*(\d+)\s*[xX]\s*(\d+)\s*", os.environ.get("ANIMATA_RESOLUTION", ""))
+    return (int(m.group(1)), int(m.group(2))) if m else (1280, 720)
+
+
+def render_video(model, traj, path: str | Path | None, *, width: int | None = None, height: int | None = None,
+                 max_fps: float = 30.0, fps: float | None = None, camera: str = "follow", samples: int = 4,
+                 shadows: bool | None = None, frames_dir: str | Path | None = None, titles: bool | None = None,
                  progress: bool = True) -> dict:
-    """Write an H.264 MP4 of ``traj`` to ``path``. Returns facts about it; raises NoGLError."""
-    path = Path(path)
-    width, height = int(width) // 2 * 2, int(height) // 2 * 2
+    """Write an H.264 MP4 of ``traj`` to ``path``. Returns facts about it; raises NoGLError.
+
+    ``traj`` may be a list of trajectories of the same world (e.g. one per start pattern): they
+    play one after the other in one video, each opening with its title (``titles``, default: when
+    there are several), frame count = the sum of the segments'. ``fps`` None: every k-th recorded
+    frame up to ``max_fps``; else exactly ``fps``. ``camera``: one of :data:`CAMERAS`. ``samples``:
+    multisample anti-aliasing (0 off). Size: ``width`` x ``height`` (default :func:`default_size`). ``shadows``: True every light casts shadows (slower), False none, None the world's lights as written.
+    ``frames_dir``: also (or, with ``path`` None, only) a PNG per frame, ``frame_00000.png`` ...
+    """
+    trajs = list(traj) if isinstance(traj, (list, tuple)) else [traj]
+    path = Path(path) if path is not None else None
+    if width is None or height is None:
+        width, height = default_size()
+    if camera not in CAMERAS:
+        raise ValueError(f"camera must be one of {', '.join(CAMERAS)}, got {camera!r}")
+    opts = {"width": int(width) // 2 * 2, "height": int(height) // 2 * 2, "max_fps": max_fps, "fps": fps,
+            "camera": camera, "samples": int(samples), "shadows": shadows,
+            "frames_dir": str(Path(frames_dir).resolve()) if frames_dir is not None else None, "titles": titles}
     if gl.in_process_backend() is not None:
-        return _render_in_process(model, traj, path, width, height, max_fps, progress)
+        return _render_in_process(model, trajs, path, opts, progress)
     env = gl.child_env()
     if env is None:
         raise NoGLError(gl.reason())
     import mujoco
 
     with tempfile.TemporaryDirectory(prefix="animata-video-") as tmp:
-        mjb, npz = Path(tmp) / "world.mjb", Path(tmp) / "traj.npz"
+        mjb = Path(tmp) / "world.mjb"
         mujoco.mj_saveModel(model, str(mjb), None)
-        traj.save(npz)
-        from animata.storage import atomic_path
-        path.parent.mkdir(parents=True, exist_ok=True)
-        with atomic_path(path) as tmp_out:
-            res = _child(mjb, npz, tmp_out, env, width, height, max_fps, progress)
-        res["path"] = str(path)
+        npzs = []
+        for k, t in enumerate(trajs):
+            npzs.append(Path(tmp) / f"traj{k}.npz")
+            t.save(npzs[-1])
+        res = _child(mjb, npzs, path, env, opts, progress)
+        res["path"] = str(path) if path is not None else None
         return res
 
 
-def _child(mjb: Path, npz: Path, out: Path, env: dict, width: int, height: int, max_fps: float,
-           progress: bool) -> dict:
-    """Render in a child interpreter (one that can bind headless GL) into `out`."""
-    cmd = [sys.executable, "-m", "animata.render.video", str(mjb), str(npz), str(out),
-           "--width", str(width), "--height", str(height), "--max-fps", str(max_fps)]
+def _child(mjb: Path, npzs: list[Path], out: Path | None, env: dict, opts: dict, progress: bool) -> dict:
+    """Render in a child interpreter (one that can bind headless GL); it writes `out` atomically."""
+    cmd = [sys.executable, "-m", "animata.render.video", str(mjb), *map(str, npzs),
+           "--out", str(out) if out is not None else "", "--options", json.dumps(opts)]
     if not progress:
         cmd.append("--quiet")
     p = subprocess.run(cmd, env=env, stdout=subprocess.PIPE, text=True)
@@ -339,13 +504,11 @@ def _child(mjb: Path, npz: Path, out: Path, env: dict, width: int, height: int, 
 
 def _main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m animata.render.video",
-                                 description="Render a saved world (.mjb) + trajectory (.npz) to MP4.")
+                                 description="Render a saved world (.mjb) + trajectories (.npz) to MP4.")
     ap.add_argument("mjb")
-    ap.add_argument("npz")
-    ap.add_argument("out")
-    ap.add_argument("--width", type=int, default=640)
-    ap.add_argument("--height", type=int, default=480)
-    ap.add_argument("--max-fps", type=float, default=30.0)
+    ap.add_argument("npz", nargs="+")
+    ap.add_argument("--out", default="")
+    ap.add_argument("--options", default="{}", help="JSON: width, height, fps, camera, samples, shadows, ...")
     ap.add_argument("--quiet", action="store_true")
     a = ap.parse_args(argv)
     gl.setup()
@@ -354,8 +517,8 @@ def _main(argv=None) -> int:
     from animata.trajectory import Trajectory
 
     model = mujoco.MjModel.from_binary_path(a.mjb)
-    res = _render_in_process(model, Trajectory.load(a.npz), Path(a.out), a.width // 2 * 2, a.height // 2 * 2,
-                             a.max_fps, not a.quiet)
+    res = _render_in_process(model, [Trajectory.load(p) for p in a.npz], Path(a.out) if a.out else None,
+                             json.loads(a.options), not a.quiet)
     print(json.dumps(res))
     return 0
 

@@ -52,12 +52,12 @@ def test_patterns_stitched_one_segment_each_with_a_title(tmp_path):
                         frames_dir=tmp_path / "frames", progress=False)
     seg = [video_frames(len(t.time), t.fps, 10) for t in (a, b)]
     assert seg == [5, 10] and info["segments"] == seg and info["frames"] == sum(seg) == 15
-    assert len(iio.imread(tmp_path / "all.mp4", plugin="FFMPEG")) == 15
+    assert integrity.mp4_frames(tmp_path / "all.mp4") == 15  # (bytes: no ffmpeg start-up on a loaded machine)
     pngs = sorted((tmp_path / "frames").glob("frame_*.png"))
     assert [p.name for p in pngs][:2] == ["frame_00000.png", "frame_00001.png"] and len(pngs) == 15
     f = [iio.imread(p).astype(float) for p in pngs]
     assert f[0].shape == (108, 192, 3)
-    band = slice(40, 68)  # the title band across the middle: dark, with white text, at each segment's start
+    band = slice(52, 96)  # the title band across the lower third: dark, with white text, at each segment's start
 
     def white(x):
         return int((x[band].min(axis=-1) > 230).sum())
@@ -114,9 +114,9 @@ def test_cli_patterns_all_longer_than_training(small_run, tmp_path):
     assert r.returncode == 0, r.stderr[-3000:]
     per = video_frames(42 + 1, cfg.episode.control_hz, 10)  # 42 steps > the 30 of training
     assert per == 8
-    frames = iio.imread(tmp_path / "all.mp4", plugin="FFMPEG")
-    assert frames.shape == (n * per, 96, 160, 3)
-    assert len(list((tmp_path / "png").glob("frame_*.png"))) == n * per
+    assert integrity.mp4_frames(tmp_path / "all.mp4") == n * per
+    pngs = sorted((tmp_path / "png").glob("frame_*.png"))
+    assert len(pngs) == n * per and iio.imread(pngs[-1]).shape == (96, 160, 3)
     # the PNG folder is there now: refused without --force, nothing touched
     before = sorted(p.name for p in (tmp_path / "png").iterdir())
     r = _animata("render", d, "--no-video", "--frames", tmp_path / "png", "--quiet")

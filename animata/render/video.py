@@ -264,14 +264,14 @@ def _tint_swarm(m) -> None:
 
 
 def _title(frame: np.ndarray, lines: list[str], font, alpha: float) -> np.ndarray:
-    """A centred title band (fading with ``alpha``)."""
+    """A title band across the lower third, text centred (fading with ``alpha``)."""
     from PIL import Image, ImageDraw
 
     img = Image.fromarray(frame)
     draw = ImageDraw.Draw(img, "RGBA")
     h = font.size + 10 if hasattr(font, "size") else 20
     H, W = frame.shape[:2]
-    top = H // 2 - h * len(lines) // 2
+    top = max(12, min(int(H * 0.68), H - h * len(lines) - 10))  # the lower third: the creature stays in view
     draw.rectangle([0, top - 12, W, top + h * len(lines) + 8], fill=(0, 0, 0, int(170 * alpha)))
     for i, s in enumerate(lines):
         w = draw.textlength(s, font=font)

@@ -79,6 +79,10 @@ def run(args) -> int:
     plot_names = ["joint_angles", "cpg", "trajectory", "footfall"] + (["fitness"] if history.is_file() else [])
     n_pat = len(patterns) if patterns else 1
     frames = n_pat * video_frames((steps or cfg.episode.steps) + 1, cfg.episode.control_hz, vopts.get("fps"))
+    if patterns or steps is not None or vopts.get("fps") is not None:
+        # a video made with other options has another frame count: any complete MP4 counts as
+        # complete (kept, or replaced only with --force), never silently overwritten
+        frames = None
     done = {k for k, p in wanted.items()
             if integrity.complete(k, p, video_frames=frames, plot_names=plot_names)}
     if not args.force and done:
@@ -171,8 +175,8 @@ def video_options(args, cfg) -> tuple[dict, int | None, list[int] | None]:
     patterns = None
     spec = getattr(args, "patterns", None)
     if spec is not None:
-        from animata.world import scenario as scenario_mod
-        n = len(scenario_mod.load(cfg.run.scenario).patterns)
+        from animata.run import scenario_for
+        n = len(scenario_for(cfg, Path(args.dir)).patterns)  # the run's own scenario (a copied file too)
         if str(spec).strip().lower() == "all":
             patterns = list(range(n))
         else:

@@ -34,7 +34,7 @@ from animata.render import creature_ids, facts, light_list
 ROOT_ROTATION_XYZW = [-math.sqrt(0.5), 0.0, 0.0, math.sqrt(0.5)]  # -90 deg about X
 
 ARRAY_BUFFER, ELEMENT_ARRAY_BUFFER = 34962, 34963
-FLOAT, UINT32 = 5126, 5125
+FLOAT, UINT32, UINT16 = 5126, 5125, 5123
 
 
 def _jsonable(x):
@@ -196,7 +196,7 @@ class _Builder:
 
     def accessor(self, arr: np.ndarray, kind: str, target: int | None = None, minmax: bool = False) -> int:
         arr = np.asarray(arr)
-        ctype = FLOAT if arr.dtype == np.float32 else UINT32
+        ctype = FLOAT if arr.dtype == np.float32 else UINT16 if arr.dtype == np.uint16 else UINT32
         acc = G.Accessor(bufferView=self.view(arr, target), componentType=ctype, count=len(arr), type=kind)
         if minmax:
             flat = arr.reshape(len(arr), -1)
@@ -261,8 +261,78 @@ def _body_kind(name: str) -> tuple[str, int | None]:
     return ("world", None) if name == "world" else ("body", None)
 
 
-def build_gltf(model, traj) -> G.GLTF2:
-    """The glTF document (binary blob attached) for ``traj`` in ``model``'s world."""
+def _body_matrix(pos, quat_wxyz) -> np.ndarray:
+    """4x4 pose of a body (MuJoCo world frame)."""
+    w, x, y, z = np.asarray(quat_wxyz, float) / np.linalg.norm(quat_wxyz)
+    R = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+                  [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+                  [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
+    M = np.eye(4)
+    M[:3, :3], M[:3, 3] = R, pos
+    return M
+
+
+def skin_weights(model, traj, k: int = 0, blend: float | None = None):
+    """The skinned body of creature ``k`` at frame 0: (pos (V, 3) MuJoCo world, nrm, idx, joints (V, 4)
+    as indices into ``creature_bodies``, weights (V, 4) summing to 1, bodies).
+
+    The surface is the union of the creature's geom meshes. A vertex of body b's geoms is bound to
+    b, blended towards the neighbouring body across each joint: within ``blend`` (default 0.06
+    body lengths) of the joint's anchor (the child body's origin) the weight of the body across
+    the joint rises linearly to 0.5 at the anchor, so the two sides meet at 0.5 / 0.5 and the
+    surface bends smoothly; farther away the vertex follows b alone (rigidly)."""
+    from animata.render import body_length, creature_bodies
+    bodies = creature_bodies(model, k)
+    index = {b: i for i, b in enumerate(bodies)}
+    L = body_length(model, traj, k)
+    r = blend if blend is not None else 0.06 * L
+    P, N, I, J, W = [], [], [], [], []
+    base = 0
+    for geom in range(model.ngeom):
+        b = int(model.geom_bodyid[geom])
+        if b not in index or model.geom_group[geom] >= 3:
+            continue
+        made = geom_mesh(model, geom, 1.0)
+        if made is None:
+            continue
+        p, n, i = drop_degenerate(*made)
+        M = _body_matrix(traj.xpos[0, b], traj.xquat[0, b]) @ _body_matrix(model.geom_pos[geom], model.geom_quat[geom])
+        pw = p @ M[:3, :3].T + M[:3, 3]
+        nw = n @ M[:3, :3].T
+        # neighbours across a joint: the parent (anchor: b's origin), each child (anchor: its origin)
+        nb = []
+        parent = int(model.body_parentid[b])
+        if parent in index:
+            nb.append((index[parent], traj.xpos[0, b]))
+        nb += [(index[c], traj.xpos[0, c]) for c in bodies if int(model.body_parentid[c]) == b]
+        w = np.zeros((len(pw), 1 + len(nb)))
+        for j, (_, anchor) in enumerate(nb):
+            d = np.linalg.norm(pw - anchor, axis=1)
+            w[:, 1 + j] = 0.5 * np.clip(1.0 - d / r, 0.0, 1.0)
+        w[:, 1:] = np.minimum(w[:, 1:], 0.5)
+        over = w[:, 1:].sum(1)
+        scale = np.where(over > 0.5, 0.5 / np.maximum(over, 1e-12), 1.0)
+        w[:, 1:] *= scale[:, None]  # the body itself keeps at least half
+        w[:, 0] = 1.0 - w[:, 1:].sum(1)
+        ids = np.array([index[b]] + [j for j, _ in nb])
+        order = np.argsort(-w, axis=1)[:, :4]
+        top_w = np.take_along_axis(w, order, 1)
+        top_j = ids[order]
+        if top_w.shape[1] < 4:
+            pad = 4 - top_w.shape[1]
+            top_w = np.hstack([top_w, np.zeros((len(pw), pad))])
+            top_j = np.hstack([top_j, np.zeros((len(pw), pad), int)])
+        top_w /= top_w.sum(1, keepdims=True)
+        top_j = np.where(top_w > 0, top_j, 0)  # an unused influence names joint 0 (the validator asks)
+        P.append(pw), N.append(nw), I.append(np.asarray(i) + base), J.append(top_j), W.append(top_w)
+        base += len(pw)
+    return (np.vstack(P), np.vstack(N), np.concatenate(I), np.vstack(J), np.vstack(W), bodies)
+
+
+def build_gltf(model, traj, skin: bool = False) -> G.GLTF2:
+    """The glTF document (binary blob attached) for ``traj`` in ``model``'s world. With ``skin``
+    also a skinned mesh of creature 0 (:func:`skin_weights`), a root node ``skinned_creature`` whose
+    skin's joints are the creature's body nodes (the same animated nodes as the rigid geoms)."""
     b = _Builder()
     g = b.g
     T = len(traj.time)
@@ -345,6 +415,30 @@ def build_gltf(model, traj) -> G.GLTF2:
                              "role": "destination" if L["brightness"] > 0 else "obstacle"})
         g.nodes[root].children.append(nid)
 
+    if skin and creature_ids(model):
+        pos, nrm, idx, joints, weights, bodies = skin_weights(model, traj, creature_ids(model)[0])
+        g0 = next(gg for gg in range(model.ngeom) if int(model.geom_bodyid[gg]) in set(bodies))
+        matid = model.geom_matid[g0]
+        mat = b.material(model.mat_rgba[matid].copy() if matid >= 0 else model.geom_rgba[g0])
+        ibm = np.stack([np.linalg.inv(_body_matrix(traj.xpos[0, bb], traj.xquat[0, bb])).T for bb in bodies])
+        prim = G.Primitive(attributes=G.Attributes(
+            POSITION=b.accessor(np.asarray(pos, np.float32), "VEC3", ARRAY_BUFFER, minmax=True),
+            NORMAL=b.accessor(np.asarray(nrm / np.linalg.norm(nrm, axis=1, keepdims=True), np.float32), "VEC3",
+                              ARRAY_BUFFER),
+            JOINTS_0=b.accessor(np.asarray(joints, np.uint16), "VEC4", ARRAY_BUFFER),
+            WEIGHTS_0=b.accessor(np.asarray(weights, np.float32), "VEC4", ARRAY_BUFFER)),
+            indices=b.accessor(np.asarray(idx, np.uint32), "SCALAR", ELEMENT_ARRAY_BUFFER), material=mat)
+        g.meshes.append(G.Mesh(name="skinned_creature", primitives=[prim]))
+        g.skins = [G.Skin(name="creature_skeleton", joints=[body_nodes[bb] for bb in bodies],
+                          inverseBindMatrices=b.accessor(np.asarray(ibm.reshape(len(bodies), 16), np.float32),
+                                                         "MAT4"))]
+        sk = b.node(name="skinned_creature", mesh=len(g.meshes) - 1, skin=0,
+                    extras={"kind": "skinned", "note": "one mesh skinned to the creature's body nodes (joints); "
+                            "bind pose = frame 0; vertices in glTF world coordinates"})
+        g.scenes[0].nodes.append(sk)
+        # the bind pose's vertices are MuJoCo world points: the joints' global transforms include
+        # the root's Z-up -> Y-up rotation, so the skinned result lands in glTF world coordinates
+
     water_z = traj.meta.get("water_surface_z")
     if water_z is not None:
         centre = traj.xpos[:, 1:].reshape(-1, 3).mean(0) if model.nbody > 1 else np.zeros(3)
@@ -369,14 +463,14 @@ def build_gltf(model, traj) -> G.GLTF2:
     return g
 
 
-def glb_bytes(model, traj) -> bytes:
-    return b"".join(build_gltf(model, traj).save_to_bytes())
+def glb_bytes(model, traj, skin: bool = False) -> bytes:
+    return b"".join(build_gltf(model, traj, skin=skin).save_to_bytes())
 
 
-def write_glb(model, traj, path: str | Path) -> dict:
+def write_glb(model, traj, path: str | Path, skin: bool = False) -> dict:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    data = glb_bytes(model, traj)
+    data = glb_bytes(model, traj, skin=skin)
     from animata.storage import atomic_write
     atomic_write(path, data)
     return {"path": str(path), "bytes": len(data), "frames": len(traj.time), "fps": traj.fps}

@@ -57,12 +57,12 @@ def test_patterns_stitched_one_segment_each_with_a_title(tmp_path):
     assert [p.name for p in pngs][:2] == ["frame_00000.png", "frame_00001.png"] and len(pngs) == 15
     f = [iio.imread(p).astype(float) for p in pngs]
     assert f[0].shape == (108, 192, 3)
-    band = slice(52, 96)  # the title band across the lower third: dark, with white text, at each segment's start
+    band = slice(72, 100)  # the title band's lower line (the caption box ends above it): dark, with white text, at each segment's start
 
     def white(x):
         return int((x[band].min(axis=-1) > 230).sum())
     assert white(f[0]) > 30 and white(f[5]) > 30  # segment 1 and segment 2 open with their titles
-    assert white(f[14]) < white(f[5]) / 3  # gone after TITLE_S
+    assert white(f[14]) < white(f[5]) / 3  # gone after the first half of the 1 s segment
     assert not list(tmp_path.glob(".frames.*"))  # no temporary folder left
 
 

@@ -19,6 +19,9 @@ def add_parser(sub) -> None:
     p.add_argument("--gltf", type=Path, metavar="PATH", help=f"glTF binary path (default DIR/{DEFAULTS['gltf']})")
     p.add_argument("--plots", type=Path, metavar="DIR", help=f"plots folder (default DIR/{DEFAULTS['plots']})")
     p.add_argument("--no-video", action="store_true", help="skip the video (the slowest product)")
+    p.add_argument("--skin", action="store_true",
+                   help="the glTF also holds one skinned mesh of the creature (a joint per body, weights "
+                        "blended across each joint) beside the rigid geom nodes")
     v = p.add_argument_group("video (and PNG sequence) options")
     v.add_argument("--resolution", metavar="WxH", default=None,
                    help="frame size in pixels, even numbers (default 1280x720, or $ANIMATA_RESOLUTION; "
@@ -108,7 +111,8 @@ def run(args) -> int:
                   "finite): the products show a diverged, reset simulation", file=sys.stderr, flush=True)
         res = render_products(model, traj, run_dir, video=paths["video"], html=paths["html"], gltf=paths["gltf"],
                               plots=paths["plots"], history_csv=history if history.is_file() else None,
-                              progress=not args.quiet, video_options=vopts, video_trajs=trajs)
+                              progress=not args.quiet, video_options=vopts, video_trajs=trajs,
+                              skin=bool(getattr(args, "skin", False)))
     finally:
         rundir_lock.release(lock)
     failed = [k for k, v in res.items() if isinstance(v, str) and v.startswith("error:")]
@@ -212,5 +216,5 @@ def render_run(run_dir: Path, pattern: int = 0, force: bool = False, progress: b
     args = argparse.Namespace(dir=Path(run_dir), pattern=pattern, video=None, html=None, gltf=None, plots=None,
                               no_video=False, force=force, quiet=not progress, resolution=None, fps=None,
                               camera="follow", steps=None, duration=None, patterns=None, samples="4",
-                              shadows=None, frames=None)
+                              shadows=None, frames=None, skin=False)
     return run(args)

@@ -22,7 +22,8 @@ def _resolve(p: Path | str | None, out_dir: Path) -> Path | None:
 
 def render_products(model, traj, out_dir: Path, *, video: Path | None, html: Path | None, gltf: Path | None,
                     plots: Path | None, history_csv: Path | None, progress: bool = True,
-                    video_options: dict | None = None, video_trajs: list | None = None) -> dict:
+                    video_options: dict | None = None, video_trajs: list | None = None,
+                    skin: bool = False) -> dict:
     """Write each product whose path is not None; relative paths are taken inside ``out_dir``.
 
     Returns ``{product: path}`` for every requested product, where a product that could not be
@@ -32,7 +33,8 @@ def render_products(model, traj, out_dir: Path, *, video: Path | None, html: Pat
     ``progress`` a tqdm bar (video) and one line per product go to stderr. Timings (seconds)
     are under ``"seconds"``. ``video_options`` go to :func:`animata.render.video.render_video`
     (width, height, fps, camera, samples, shadows, frames_dir); ``video_trajs``: the video shows
-    these trajectories one after the other (``--patterns all``) instead of ``traj``. With
+    these trajectories one after the other (``--patterns all``) instead of ``traj``. ``skin``:
+    the glTF (and the viewer's copy) also holds the skinned creature. With
     ``video`` None and a ``frames_dir`` option only the PNG sequence is written.
     """
     out_dir = Path(out_dir)
@@ -55,7 +57,7 @@ def render_products(model, traj, out_dir: Path, *, video: Path | None, html: Pat
         from animata.render.gltf import glb_bytes
 
         def make_glb() -> str:
-            glb["bytes"] = glb_bytes(model, traj)
+            glb["bytes"] = glb_bytes(model, traj, skin=skin)
             if gltf is not None:
                 gltf.parent.mkdir(parents=True, exist_ok=True)
                 from animata.storage import atomic_write

@@ -382,6 +382,8 @@ def _render_in_process(model, trajs, path: Path | None, opts: dict, progress: bo
                                                   for a, v in info["duty_factor"].items())
                         if info.get("duty_factor") else "")
                 title = _segment_title(info, k, len(segs)) if titles else None
+                # the title stays TITLE_S, or the first half of a shorter segment
+                title_s = min(TITLE_S, 0.5 * float(traj.time[-1] - traj.time[0]))
                 for j, i in enumerate(idx):
                     d.qpos[:] = traj.qpos[i]
                     mujoco.mj_forward(m, d)
@@ -398,8 +400,8 @@ def _render_in_process(model, trajs, path: Path | None, opts: dict, progress: bo
                                          f"t = {traj.time[i] - traj.time[0]:6.2f} s") if s]
                     px = _caption(px, lines, font)
                     ts = traj.time[i] - traj.time[0]
-                    if title is not None and ts < TITLE_S:
-                        px = _title(px, title, title_font, min(1.0, 3.0 * (TITLE_S - ts) / TITLE_S))
+                    if title is not None and ts < title_s:
+                        px = _title(px, title, title_font, min(1.0, 3.0 * (title_s - ts) / title_s))
                     px = np.ascontiguousarray(px)
                     if writer is not None:
                         writer.send(px)

@@ -178,11 +178,11 @@ def run(args) -> int:
     from animata.replay import load_run
     if args.steps is not None and args.steps < 10:
         raise UserError(f"--steps must be >= 10, got {args.steps}")
+    if args.steps is not None and args.steps > MAX_COUNT:
+        raise UserError(f"--steps must be <= {MAX_COUNT}, got {args.steps}")
     if args.sensitivity:
         from animata.cli.sensitivity import run_sensitivity
         return run_sensitivity(args)
-    if args.steps is not None and args.steps > MAX_COUNT:
-        raise UserError(f"--steps must be <= {MAX_COUNT}, got {args.steps}")
     if args.skip is not None and (not math.isfinite(args.skip) or args.skip < 0):
         raise UserError(f"--skip must be a finite number of seconds >= 0, got {args.skip}")
     cfg, _ = load_run(Path(args.run_dir))

@@ -10,8 +10,10 @@ import numpy as np
 
 
 def sigmoid(u: np.ndarray, temperature: float) -> np.ndarray:
-    """Eq. (5): v = 1 / (exp(-u / T) + 1)."""
-    return 1.0 / (np.exp(-u / temperature) + 1.0)
+    """Eq. (5): v = 1 / (exp(-u / T) + 1). exp may overflow to inf for a very negative u: v is then
+    exactly 0, which is the right limit, so numpy's overflow warning is silenced."""
+    with np.errstate(over="ignore"):
+        return 1.0 / (np.exp(-u / temperature) + 1.0)
 
 
 def layer(weights: np.ndarray, inputs: np.ndarray, temperature: float) -> np.ndarray:

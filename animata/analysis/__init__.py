@@ -1,1 +1,1 @@
-"""Gait analysis of replayed episodes (design.md section 4): `animata analyze`."""
+"""Gait analysis of replayed episodes (docs/scenarios.md, "Analysis"): `animata analyze`."""

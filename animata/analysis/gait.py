@@ -1,4 +1,4 @@
-"""Gait metrics of a replayed episode (design.md section 4): what emerged, in numbers.
+"""Gait metrics of a replayed episode (docs/scenarios.md, "Analysis"): what emerged, in numbers.
 
 Pure functions on arrays (tested against synthetic signals with known answers) plus
 ``analyze_trajectory``, which applies them to an :class:`animata.trajectory.Trajectory`.
@@ -361,7 +361,7 @@ def gait_window(traj, cm: CreatureModel, k: int, sl: slice, target, flee: bool) 
 
 
 def analyze_trajectory(traj, model, skip_s: float = metrics.GAIT_SKIP_S, min_medium_s: float = 2.0) -> dict:
-    """Every metric of design.md section 4 for each creature of a replayed episode.
+    """Every metric of docs/scenarios.md ("Analysis") for each creature of a replayed episode.
 
     skip_s: seconds of start-up transient left out of the gait metrics (the path metrics use the
     whole episode). For scenarios with water, the gait is also measured in each medium, on the

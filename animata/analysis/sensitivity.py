@@ -25,11 +25,21 @@ from animata.world.builder import World
 from animata.world.scenario import Light, Pattern
 
 
+RANDOM_GENOMES = 16
+PROBE_STEPS = 300  # 5 s at 60 Hz: the seeing-minus-blind heading difference is read after this
+HELD_OUT_YAWS = [90.0, -90.0, 135.0, -135.0]  # start bearings no built-in pattern trains on
+HELD_OUT_S = 20.0
+
+
 class _Probe(Simulator):
     """A Simulator that records the root pose, ANN outputs and torques of every simulation, and
-    can blind the first `blind_from` simulations onward (S_L = 0)."""
+    blinds (S_L = 0) the simulations from `blind_from` on (None: none)."""
 
-    blind_from: int | None = None
+    def __init__(self, world: World, cfg: Config, nsim: int, nthread: int, blind_from: int | None):
+        super().__init__(world, cfg, nsim, nthread, overlap=False)  # one part: one record per period
+        self.blind_from = blind_from
+        self._root = np.arange(7) + int(world.root_qpos[0])
+        self._rec_root, self._rec_out, self._rec_torque = [], [], []
 
     def sense(self, static_lights, part=None):
         reading, pos, axis = super().sense(static_lights, part)
@@ -68,10 +78,7 @@ def simulate(world: World, cfg: Config, genomes: np.ndarray, yaws_deg: list[floa
     views = 2 if blind else 1
     # one batch: individuals = (vision, genome), patterns = yaws
     all_g = np.concatenate([genomes] * views)
-    sim = _Probe(w, cfg, len(all_g) * n_y, nthread, overlap=False)
-    sim._root = np.arange(7) + int(w.root_qpos[0])
-    sim._rec_root, sim._rec_out, sim._rec_torque = [], [], []
-    sim.blind_from = n_g * n_y if blind else None
+    sim = _Probe(w, cfg, len(all_g) * n_y, nthread, n_g * n_y if blind else None)
     res = sim.run(all_g, list(range(n_y)), steps)
     ncre = w.n_creatures
     root = np.array(sim._rec_root)  # (T, nsim, 7)

@@ -24,8 +24,7 @@ from animata.world import scenario as scenario_mod
 
 def held_out_row(run: Path) -> dict:
     import numpy as np
-    from animata.analysis.sensitivity import held_out
-    from animata.cli.sensitivity import HELD_OUT_S, HELD_OUT_YAWS
+    from animata.analysis.sensitivity import HELD_OUT_S, HELD_OUT_YAWS, held_out
     from animata.run import world_for
     cfg, best = load_run(run)
     world = world_for(cfg, run)

@@ -6,10 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
-RANDOM_GENOMES = 16
-PROBE_STEPS = 300  # 5 s at 60 Hz: the seeing-minus-blind heading difference is read after this
-HELD_OUT_YAWS = [90.0, -90.0, 135.0, -135.0]  # start bearings no built-in pattern trains on
-HELD_OUT_S = 20.0
+from animata.analysis.sensitivity import HELD_OUT_S, HELD_OUT_YAWS, PROBE_STEPS, RANDOM_GENOMES
 
 
 def sensitivity_report(run_dir: Path) -> dict:

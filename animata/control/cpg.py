@@ -21,7 +21,7 @@ from __future__ import annotations
 import numpy as np
 
 # std(y - z) / std(z_i - z_{i+1}) of the ring at b = 20 (1.1 Hz): 0.55 (0.27 at b = 12, 0.93 at
-# b = 40; measured in tests/test_cpg_phase.py), so the two mixed signals have similar amplitude.
+# b = 40; docs/paper.md, "CPG phase synapses"), so the two mixed signals have similar amplitude.
 QUADRATURE_GAIN = 0.55
 
 

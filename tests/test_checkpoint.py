@@ -163,16 +163,20 @@ from animata.evaluate.local import LocalEvaluator
 scen, pop = sys.argv[1], int(sys.argv[2])
 cfg = config.build("paper", None, {"run": {"scenario": scen, "workers": 1}, "ga": {"population": pop},
                                    "episode": {"steps": 3}})
-def rss():  # resident bytes now (the peak may come from imports, before any simulation exists)
+def status(key):  # bytes of one /proc/self/status field
     with open("/proc/self/status") as f:
-        return next(int(l.split()[1]) * 1024 for l in f if l.startswith("VmRSS:"))
+        return next(int(l.split()[1]) * 1024 for l in f if l.startswith(key + ":"))
 w = world_for(cfg)
-base = rss()
+# the peak of the evaluation alone: reset the high-water mark once the interpreter, numpy and MuJoCo
+# are loaded (Linux: 5 > clear_refs sets VmHWM to the current RSS)
+with open("/proc/self/clear_refs", "w") as f:
+    f.write("5")
+base = status("VmRSS")
 opt = make_optimizer(cfg, w)
 ev = LocalEvaluator(w, cfg, pop)
 ev.evaluate(opt.ask())
 e = memory_estimate(cfg, w)
-print(json.dumps({"peak": rss() - base,
+print(json.dumps({"peak": status("VmHWM") - base,
                   "estimate": e["threads"] + e["simulations"] + e["controller"] + e["optimizer"]}))
 """
 
@@ -186,15 +190,18 @@ def _measure(scenario: str, pop: int) -> dict:
 
 @pytest.mark.parametrize("scenario", ["ground", "water"])
 def test_memory_estimate_matches_a_real_evaluation(scenario):
-    """Memory per extra individual: the estimate's slope is between 0.8 and 4 times the slope of the
+    """Memory per extra individual: the estimate's slope is between 0.8 and 6 times the slope of the
     peak RSS of real evaluations (fresh processes with 100 and 500 individuals; the slope cancels
-    what the interpreter, numpy and MuJoCo take whatever the population)."""
+    what the interpreter, numpy and MuJoCo take whatever the population). The estimate counts every
+    allocated buffer; a 3-step episode leaves some of their pages untouched, and how many are resident
+    depends on the machine's allocator and page settings, hence the room above (measured 1.2-1.6 here,
+    5.0 on another machine of the same kind)."""
     lo, hi = _measure(scenario, 100), _measure(scenario, 500)
     measured = (hi["peak"] - lo["peak"]) / 400
     estimated = (hi["estimate"] - lo["estimate"]) / 400
     assert measured > 0
     # never much below what is really used (that would let an impossible run start), and not far above
-    assert 0.8 <= estimated / measured <= 4.0, (estimated, measured)
+    assert 0.8 <= estimated / measured <= 6.0, (estimated, measured)
 
 
 def test_estimate_uses_the_compiled_model():

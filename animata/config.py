@@ -54,8 +54,11 @@ class CMAESSection:
 class EpisodeSection:
     steps: int = 3000  # Table 5: 3000 steps = 50 s
     control_hz: float = 60.0  # Table 5: time resolution 1/60 s
-    substeps: int = 0  # physics steps per control period; 0 = the creature module's tested default
-    integrator: str = ""  # "" = tested default (animata/creature/physics.py)
+    # A named physics setting (animata/creature/physics.py SETTINGS): "standard" (Euler x4, what every
+    # earlier run used) or "fast" (Euler x2 with a damped trunk, about half the physics cost).
+    physics: str = "standard"
+    substeps: int = 0  # physics steps per control period; 0 = the physics setting's
+    integrator: str = ""  # "" = the physics setting's
     max_speed: float = 20.0  # body lengths/s; a sensor faster than this marks a simulation unstable
 
 
@@ -215,6 +218,9 @@ def validate(cfg: Config) -> Config:
          f"at 60 Hz), got {cfg.episode.steps}")
     need(cfg.episode.control_hz > 0, f"episode.control_hz must be positive, got {cfg.episode.control_hz}")
     need(cfg.episode.max_speed > 0, f"episode.max_speed must be > 0, got {cfg.episode.max_speed}")
+    from animata.creature.physics import SETTINGS
+    need(cfg.episode.physics in SETTINGS,
+         f"episode.physics must be one of {', '.join(SETTINGS)}, got {cfg.episode.physics!r}")
     need(cfg.episode.substeps >= 0, f"episode.substeps must be >= 0, got {cfg.episode.substeps}")
     need(cfg.episode.integrator in ("", "implicitfast", "implicit", "euler", "rk4"),
          f"episode.integrator must be implicitfast, implicit, euler or rk4, got {cfg.episode.integrator!r}")
@@ -272,7 +278,7 @@ def build(preset: str = "paper", file: str | Path | None = None, overrides: dict
 # saved config.toml holds every key, so a missing one means a run made before the key existed.
 LEGACY = {("ann", "light_gain"): 1.0, ("cpg", "posture"): 0.0, ("ann", "inputs"): "raw",
           ("cpg", "phase_synapses"): False, ("ga", "mutation"): "gene", ("ga", "mutation_genes"): 4.0,
-          ("ann", "light_skip"): False}
+          ("ann", "light_skip"): False, ("episode", "physics"): "standard"}
 
 
 def from_dict(values: dict, source: str) -> Config:

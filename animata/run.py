@@ -56,7 +56,7 @@ def scenario_for(cfg: Config, run_dir: Path | None = None):
 def world_for(cfg: Config, run_dir: Path | None = None) -> World:
     sc = scenario_for(cfg, run_dir)
     return build_world(sc, creature_for(cfg, run_dir), cfg.episode.substeps, cfg.episode.integrator,
-                       cfg.episode.control_hz)
+                       cfg.episode.control_hz, cfg.episode.physics)
 
 
 def make_optimizer(cfg: Config, world: World):

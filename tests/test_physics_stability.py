@@ -49,6 +49,54 @@ def test_half_the_substeps_fails_the_margin(sal):
     assert r["warnings"] > 0
 
 
+# -- the "fast" setting: Euler x2 with a damped trunk ------------------------------------------
+def test_fast_setting_is_half_the_steps_and_damps_only_the_trunk(sal):
+    model, _ = P.ground_scene(sal, setting="fast")
+    assert model.opt.timestep == pytest.approx(1 / 120)
+    names = [mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, model.dof_jntid[i]) or "" for i in range(model.nv)]
+    spine = [i for i, n in enumerate(names) if n.startswith("c0/spine")]
+    legs = [i for i, n in enumerate(names) if i >= 6 and not n.startswith("c0/spine")]
+    assert len(spine) == 24 and len(legs) == 12
+    assert np.all(model.dof_damping[spine] == 0.6) and np.all(model.dof_damping[legs] == 0.3)
+    std, _ = P.ground_scene(sal, setting="standard")
+    assert std.opt.timestep == pytest.approx(1 / 240) and np.all(std.dof_damping[6:] == 0.3)
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_fast_setting_is_stable_under_random_square_wave_drive(sal, seed):
+    model, data = P.ground_scene(sal, setting="fast")
+    r = P.random_drive(model, data, 2, seconds=20.0, seed=seed)
+    assert r["warnings"] == 0 and r["finite"] and r["max_qvel"] < 100.0
+    assert r["max_penetration_m"] < 0.06
+
+
+def test_fast_setting_keeps_the_margin_at_double_torque(sal):
+    """The rule the standard setting passes, on more seeds: none of 8 warns (measured 0 of 16)."""
+    model, data = P.ground_scene(sal, setting="fast")
+    model.actuator_gear[:, 0] *= 2.0
+    for seed in range(8):
+        mujoco.mj_resetData(model, data)
+        r = P.random_drive(model, data, 2, seconds=20.0, seed=seed)
+        assert r["warnings"] == 0 and r["finite"] and r["max_qvel"] < 100.0, seed
+
+
+def test_fast_settings_damping_is_what_keeps_the_margin(sal):
+    """Without the trunk's damping, Euler x2 warns on most seeds at doubled torque (14 of 16)."""
+    model, data = P.ground_scene(sal, "euler", 2)
+    model.actuator_gear[:, 0] *= 2.0
+    failing = 0
+    for seed in range(8):
+        mujoco.mj_resetData(model, data)
+        failing += P.random_drive(model, data, 2, seconds=20.0, seed=seed)["warnings"] > 0
+    assert failing >= 4
+
+
+def test_four_salamanders_together_stay_stable_at_the_fast_setting(sal):
+    model, data = P.ground_scene(sal, n=4, setting="fast")
+    r = P.random_drive(model, data, 2, seconds=10.0, seed=3)
+    assert r["warnings"] == 0 and r["finite"] and r["max_qvel"] < 100.0
+
+
 def test_four_salamanders_together_stay_stable(sal):
     model, data = P.ground_scene(sal, n=4)
     r = P.random_drive(model, data, P.DEFAULT_SUBSTEPS, seconds=10.0, seed=3)
@@ -137,3 +185,19 @@ def test_restitution_follows_the_damping_ratio():
     assert lo < mid < hi
     assert hi > 0.45 and lo < 0.15
     assert math.isclose(P.contact_dampratio(0.2), 0.4559, abs_tol=1e-4)
+
+
+def test_a_run_stored_before_physics_settings_reads_as_standard():
+    """config.toml files written before `episode.physics` existed have no such key: they load as
+    "standard" (their own physics), and their config hash, which resume checks, is unchanged."""
+    from animata import config as C
+    from animata.run import _config_sha, world_for
+    cfg = C.build("quick")
+    d = cfg.to_dict()
+    del d["episode"]["physics"]
+    old = C.from_dict(d, "old config.toml")
+    assert old.episode.physics == "standard"
+    assert _config_sha(old) == _config_sha(cfg)
+    assert _config_sha(C.build("quick", None, {"episode": {"physics": "fast"}})) != _config_sha(cfg)
+    w = world_for(old)
+    assert w.substeps == 4 and w.model.opt.timestep == pytest.approx(1 / 240)

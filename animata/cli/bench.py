@@ -32,6 +32,8 @@ def add_parser(sub) -> None:
     p.add_argument("--repeat", type=int, default=2, help="interleaved repetitions; the best is kept")
     p.add_argument("--naive-sims", type=int, default=None, help="simulations the naive reference runs")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
+                   help="any config key, as for evolve (e.g. --set episode.substeps=2); repeatable")
     p.add_argument("--json", action="store_true", help="print the figures as JSON")
     p.set_defaults(func=run)
 
@@ -45,8 +47,12 @@ def run(args) -> int:
     if args.population < 2:
         raise UserError("--population must be >= 2")
     threads = _threads(args.threads) if args.threads else None
-    from animata.evaluate.bench import format_text, run_bench
+    from animata.cli.evolve import parse_set
+    overrides = parse_set(args.set)
+    from animata.evaluate.bench import bench_config, format_text, run_bench
+    bench_config(args.scenario, args.population, args.steps, args.seed, overrides)  # bad key: one line
     res = run_bench(args.scenario, args.population, args.steps, threads, args.repeat, args.naive_sims,
-                    args.seed, log=None if args.json else (lambda s: print(s, file=sys.stderr)))
+                    args.seed, log=None if args.json else (lambda s: print(s, file=sys.stderr)),
+                    overrides=overrides)
     print(json.dumps(res, indent=2) if args.json else format_text(res))
     return 0

@@ -7,6 +7,7 @@ Numbers here were measured, not guessed; the tables are in docs/creature.md
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import mujoco
 import numpy as np
@@ -29,6 +30,31 @@ CONTROL_DT = 1.0 / 60.0  # s, one control period (the controller runs at 60 Hz)
 DEFAULT_INTEGRATOR = "euler"
 DEFAULT_SUBSTEPS = 4
 DEFAULT_TIMESTEP = CONTROL_DT / DEFAULT_SUBSTEPS
+
+
+@dataclass(frozen=True)
+class PhysicsSetting:
+    """A named, versioned physics setting (config `episode.physics`); a run records its name.
+
+    spine_damping: linear damping (N*m*s/rad) on the creature's joints whose names start with
+    "spine" (the built-in salamander's trunk and tail); None keeps the creature's own.
+    """
+    integrator: str
+    substeps: int
+    spine_damping: float | None = None
+
+
+# "standard": the setting every run before the "fast" one used (Euler x4, the creature's own joints).
+# "fast": half the physics steps. Plain Euler x2 passes the nominal drive but fails the doubled-torque
+# margin on 14 of 16 seeds: a light head whipped by the trunk spins the free root at over 100 rad/s,
+# about 1 rad per 8.3 ms step, and Euler diverges. Doubling the trunk joints' damping (0.3 -> 0.6)
+# keeps that whip below the step's reach: 0 of 16 seeds warn (docs/creature.md, "A cheaper setting").
+# It is a different creature (a stiffer-feeling trunk), so it is opt-in, not the default.
+SETTINGS = {
+    "standard": PhysicsSetting(DEFAULT_INTEGRATOR, DEFAULT_SUBSTEPS),
+    "fast": PhysicsSetting("euler", 2, spine_damping=0.6),
+}
+SPINE_PREFIX = "spine"
 
 GRAVITY = 9.81  # m/s^2
 AIR_DENSITY = 1.2  # kg/m^3
@@ -90,20 +116,40 @@ def set_options(spec: mujoco.MjSpec, integrator: str = DEFAULT_INTEGRATOR,
     spec.option.viscosity = AIR_VISCOSITY if air else 0.0
 
 
+def set_spine_damping(spec: mujoco.MjSpec, damping: float | None, prefix: str = "") -> int:
+    """Give every joint of `spec` named `prefix` + "spine..." this linear damping; returns how many."""
+    if damping is None:
+        return 0
+    n = 0
+    for j in spec.joints:
+        if j.name.startswith(prefix + SPINE_PREFIX):
+            d = np.array(j.damping, dtype=float)
+            d[0] = damping
+            j.damping = d
+            n += 1
+    return n
+
+
 def ground_scene(info, integrator: str = DEFAULT_INTEGRATOR, substeps: int = DEFAULT_SUBSTEPS,
-                 air: bool = True, n: int = 1, z: float = 0.0):
+                 air: bool = True, n: int = 1, z: float = 0.0, setting: str | None = None):
     """A plane plus `n` copies of the creature (prefixes c0/, c1/, ...), compiled.
 
     This is the creature room's own test bench; the product's worlds live in animata.world.
+    `setting` (a SETTINGS name) overrides integrator and substeps and applies its joint damping.
     Returns (model, data).
     """
     from animata.creature.loader import attach_creature
 
     spec = mujoco.MjSpec()
+    if setting is not None:
+        integrator, substeps = SETTINGS[setting].integrator, SETTINGS[setting].substeps
     set_options(spec, integrator, substeps, air=air)
     spec.worldbody.add_geom(name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[20, 20, 0.1])
     for k in range(n):
         attach_creature(spec, info, f"c{k}/", (0.0, 1.5 * k, z), 0.0)
+    if setting is not None:
+        for k in range(n):
+            set_spine_damping(spec, SETTINGS[setting].spine_damping, f"c{k}/")
     model = spec.compile()
     return model, mujoco.MjData(model)
 

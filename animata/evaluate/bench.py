@@ -44,11 +44,16 @@ def _world(cfg: Config):
     return world_for(cfg)
 
 
-def bench_config(scenario: str = "ground", population: int = 50, steps: int = 200, seed: int = 0) -> Config:
-    return config_mod.build("paper", overrides={"run": {"scenario": scenario, "seed": seed},
-                                                "ga": {"population": population,  # no GA runs here
-                                                       "elite": min(config_mod.GASection.elite, population - 1)},
-                                                "episode": {"steps": steps}})
+def bench_config(scenario: str = "ground", population: int = 50, steps: int = 200, seed: int = 0,
+                 overrides: dict | None = None) -> Config:
+    """The paper preset at the bench's size; `overrides` ({section: {key: value}}) change any other key."""
+    ov = {sec: dict(v) for sec, v in (overrides or {}).items()}
+    for sec, v in {"run": {"scenario": scenario, "seed": seed},
+                   "ga": {"population": population,  # no GA runs here
+                          "elite": min(config_mod.GASection.elite, population - 1)},
+                   "episode": {"steps": steps}}.items():
+        ov.setdefault(sec, {}).update(v)
+    return config_mod.build("paper", overrides=ov)
 
 
 def genomes_for(cfg: Config, world, seed: int) -> np.ndarray:
@@ -116,6 +121,56 @@ class _Raw:
         q = self.batch.bind("qpos")
         ok = self.rec.clean
         return bool(ok.any() and np.array_equal(q[ok], self.rec.final_qpos[ok]))
+
+
+# -- where a physics step goes: MuJoCo's own timers -------------------------------------------
+_STAGES = [("position", "mjTIMER_POSITION"), ("kinematics", "mjTIMER_POS_KINEMATICS"),
+           ("inertia", "mjTIMER_POS_INERTIA"), ("collision", "mjTIMER_POS_COLLISION"),
+           ("make_constraints", "mjTIMER_POS_MAKE"), ("project_constraints", "mjTIMER_POS_PROJECT"),
+           ("velocity", "mjTIMER_VELOCITY"), ("actuation", "mjTIMER_ACTUATION"),
+           ("constraint_solver", "mjTIMER_CONSTRAINT"), ("advance", "mjTIMER_ADVANCE")]
+_TOP = ("position", "velocity", "actuation", "constraint_solver", "advance")  # the parts of mj_step
+
+
+def stage_profile(world, rec: _ControlRecorder, patterns: list[int], sims: int = 8) -> dict:
+    """Microseconds per physics step (one mj_step, one core) by stage, from MuJoCo's timers.
+
+    The closed loop's recorded inputs of the first `sims` simulations are replayed through mj_step on
+    one MjData; "other" is what mj_step spends outside the named stages (acceleration, sensors).
+    Also the mean number of constraint rows (nefc), contacts and solver iterations per step.
+    """
+    m = world.model
+    total = {k: 0.0 for k, _ in _STAGES} | {"step": 0.0}
+    n_step, nefc, ncon, niter = 0, 0.0, 0.0, 0.0
+    steps = rec.ctrl.shape[1]
+    for i in range(min(sims, rec.ctrl.shape[0])):
+        d = mujoco.MjData(m)
+        d.qpos[:] = world.initial_qpos(patterns[i % len(patterns)])
+        mujoco.mj_forward(m, d)
+        for t in range(steps):
+            d.ctrl[:] = rec.ctrl[i, t]
+            if rec.xfrc is not None:
+                d.xfrc_applied[:] = rec.xfrc[i, t].reshape(m.nbody, 6)
+            for _ in range(world.substeps):
+                mujoco.mj_step(m, d)
+                nefc += d.nefc
+                ncon += d.ncon
+                niter += int(d.solver_niter[0])
+        for key, name in _STAGES + [("step", "mjTIMER_STEP")]:
+            total[key] += d.timer[getattr(mujoco.mjtTimer, name)].duration
+        n_step += steps * world.substeps
+        if _warnings(d):
+            break
+    us = {k: 1e6 * v / max(n_step, 1) for k, v in total.items()}
+    us["other"] = max(0.0, us["step"] - sum(us[k] for k in _TOP))
+    return {"us_per_physics_step": us, "physics_steps_per_control_period": world.substeps,
+            "us_per_control_period": us["step"] * world.substeps,
+            "nefc_mean": nefc / max(n_step, 1), "contacts_mean": ncon / max(n_step, 1),
+            "solver_iterations_mean": niter / max(n_step, 1), "simulations": min(sims, rec.ctrl.shape[0])}
+
+
+def _warnings(d) -> int:
+    return int(sum(int(w.number) for w in d.warning))
 
 
 # -- the naive reference: one process per core, one simulation at a time, mj_step in Python ----
@@ -214,12 +269,12 @@ def naive_steps_per_s(cfg: Config, genomes: np.ndarray, patterns: list[int], ste
 # -- the whole bench ----------------------------------------------------------------------------
 def run_bench(scenario: str = "ground", population: int = 50, steps: int = 200,
               threads: list[int] | None = None, repeat: int = 2, naive_sims: int | None = None,
-              seed: int = 0, log=None) -> dict:
+              seed: int = 0, log=None, overrides: dict | None = None) -> dict:
     from animata.evaluate.episode import Simulator
     say = log or (lambda s: None)
     threads = sorted(set(threads or [1, os.cpu_count() or 1]))
     main = max(threads)
-    cfg = bench_config(scenario, population, steps, seed)
+    cfg = bench_config(scenario, population, steps, seed, overrides)
     w = _world(cfg)
     patterns = list(range(len(w.scenario.patterns)))
     genomes = genomes_for(cfg, w, seed)
@@ -263,6 +318,9 @@ def run_bench(scenario: str = "ground", population: int = 50, steps: int = 200,
         keep("sequential", lambda: out.setdefault("r", sequential.run(genomes, patterns, steps)))
         identical &= bool(np.array_equal(out["r"].fitness, reference.fitness))
 
+    say("per-stage profile (MuJoCo timers, one core)")
+    stages = stage_profile(w, rec, patterns)
+
     n_naive = min(nsim, naive_sims or max(2 * main, nsim // 16))
     say(f"naive reference: {n_naive} simulations, one at a time, on {main} processes")
     naive, naive_cpu = naive_steps_per_s(cfg, genomes, patterns, steps, main, n_naive)
@@ -286,10 +344,14 @@ def run_bench(scenario: str = "ground", population: int = 50, steps: int = 200,
                             **{f"closed_loop_{t}_threads": 1e6 * cpu[f"closed/{t}"] for t in threads}},
         "cpu_ratio_closed_to_raw": cpu["raw"] / cpu[f"closed/{main}"],
         "cpu_speedup_vs_naive": naive_cpu / cpu[f"closed/{main}"],
+        "stages": stages,
+        # CPU per control period outside MuJoCo (sensors, ANN, CPG, fluid forces, fitness, Python)
+        "controller_cpu_us_per_step": 1e6 * (cpu[f"closed/{main}"] - cpu["raw"]),
         "raw_replays_closed_loop": raw.replays(),
         "results_identical_across_threads_and_overlap": identical,
         "setup": {"scenario": w.scenario.name, "population": population, "patterns": len(patterns),
                   "simulations": nsim, "steps": steps, "substeps": w.substeps, "timestep": w.model.opt.timestep,
+                  "physics": cfg.episode.physics, "integrator": cfg.episode.integrator or "setting's",
                   "threads": main, "threads_measured": threads, "repeat": repeat, "naive_simulations": n_naive,
                   "cpu_count": os.cpu_count(), "mujoco": mujoco.__version__, "numpy": np.__version__,
                   "python": platform.python_version(), "step": "one control period (1/60 s) of one simulation",
@@ -300,7 +362,8 @@ def run_bench(scenario: str = "ground", population: int = 50, steps: int = 200,
 
 def format_text(res: dict) -> str:
     s = res["setup"]
-    lines = [f"animata bench: scenario {s['scenario']}, {s['simulations']} simulations "
+    lines = [f"animata bench: scenario {s['scenario']}, physics {s.get('physics', 'standard')}, "
+             f"{s['simulations']} simulations "
              f"({s['population']} x {s['patterns']} patterns) x {s['steps']} steps, {s['substeps']} substeps, "
              f"{s['threads']} threads, best of {s['repeat']}, load average {s['load_average_start_end']}"]
     lines.append(f"  raw physics (open-loop rollout)   {res['raw_steps_per_s']:12.0f} steps/s")
@@ -316,6 +379,16 @@ def format_text(res: dict) -> str:
     lines.append(f"  CPU per step: raw {cu['raw']:.0f} us, closed loop {cu['closed_loop']:.0f} us "
                  f"(ratio {res['cpu_ratio_closed_to_raw']:.3f}), naive {cu['naive']:.0f} us "
                  f"(speedup {res['cpu_speedup_vs_naive']:.2f}x)")
+    st = res["stages"]
+    us = st["us_per_physics_step"]
+    lines.append(f"  one physics step (mj_step, 1 core) {us['step']:.1f} us x {st['physics_steps_per_control_period']}"
+                 f" per control period; controller (outside MuJoCo) {res['controller_cpu_us_per_step']:.1f} us CPU"
+                 f" per control period")
+    lines.append("    " + ", ".join(f"{k} {us[k]:.1f}" for k in _TOP + ("other",)) + " us")
+    lines.append("    position = " + ", ".join(f"{k} {us[k]:.1f}" for k in ("kinematics", "inertia", "collision",
+                                                                        "make_constraints", "project_constraints"))
+                 + f" us; nefc {st['nefc_mean']:.1f}, contacts {st['contacts_mean']:.1f}, "
+                 f"solver iterations {st['solver_iterations_mean']:.1f}")
     lines.append(f"  one paper generation (200 x 4 x 3000 steps) ~ {res['paper_generation_s']:.0f} s")
     lines.append(f"  raw replay reproduces the closed loop: {res['raw_replays_closed_loop']}; "
                  f"results identical across threads/overlap: {res['results_identical_across_threads_and_overlap']}")

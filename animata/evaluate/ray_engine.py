@@ -119,7 +119,8 @@ def build_from_spec(spec: dict):
             creature = load_creature(path)
     else:
         creature = load_creature(None)
-    world = build_world(sc, creature, cfg.episode.substeps, cfg.episode.integrator, cfg.episode.control_hz)
+    world = build_world(sc, creature, cfg.episode.substeps, cfg.episode.integrator, cfg.episode.control_hz,
+                        cfg.episode.physics)
     if fingerprint(world) != spec["fingerprint"]:
         raise RuntimeError("the world rebuilt on a Ray worker differs from the driver's (different "
                            "animata/MuJoCo versions on the nodes, or a creature that needs files of its own)")

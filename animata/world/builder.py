@@ -6,6 +6,8 @@ the renderers) plus the index arrays the evaluator reads by name, never by magic
 """
 from __future__ import annotations
 
+import warnings
+
 import math
 from dataclasses import dataclass
 
@@ -124,12 +126,15 @@ FLOOR_TOLERANCE_M = 0.005  # a start this far into the floor is a contact, not a
 
 
 def build_world(scenario: Scenario, creature: CreatureInfo, substeps: int = 0, integrator: str = "",
-                control_hz: float = 60.0) -> World:
-    substeps = substeps or physics.DEFAULT_SUBSTEPS
+                control_hz: float = 60.0, setting: str = "standard") -> World:
+    """The compiled world; `setting` names a physics setting (creature/physics.py SETTINGS), whose
+    substeps and integrator apply where `substeps` / `integrator` are 0 / ""."""
+    chosen = physics.SETTINGS[setting]
+    substeps = substeps or chosen.substeps
     spec = mujoco.MjSpec()
     spec.modelname = f"animata-{scenario.name}"
     spec.option.timestep = 1.0 / (control_hz * substeps)
-    spec.option.integrator = _INTEGRATORS[integrator or physics.DEFAULT_INTEGRATOR]
+    spec.option.integrator = _INTEGRATORS[integrator or chosen.integrator]
     spec.option.gravity = [0.0, 0.0, -scenario.gravity]
     # No MuJoCo fluid model: air (animata.world.air) and water (animata.world.water) are ours.
     spec.option.density = 0.0
@@ -169,8 +174,14 @@ def build_world(scenario: Scenario, creature: CreatureInfo, substeps: int = 0, i
         s.pos = list(l.pos)
         s.size = [0.15, 0.15, 0.15]
         s.rgba = [1.0, 0.9, 0.2, 0.9] if l.brightness > 0 else [1.0, 0.15, 0.1, 0.9]
+    damped = 0
     for k in range(scenario.n_creatures):
         attach_creature(spec, creature, f"c{k}/", (0.0, 0.0, 0.0), 0.0)
+        damped += physics.set_spine_damping(spec, chosen.spine_damping, f"c{k}/")
+    if chosen.spine_damping is not None and not damped:
+        warnings.warn(f"physics setting {setting!r} damps joints named {physics.SPINE_PREFIX}*, and this "
+                      "creature has none: only its substeps and integrator apply (its stability was "
+                      "measured on the built-in salamander)", stacklevel=2)
     model = spec.compile()
 
     def ids(kind, names):

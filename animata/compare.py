@@ -25,9 +25,11 @@ from pathlib import Path
 import numpy as np
 
 from animata import config as config_mod
+from animata.analysis.report import json_ready
 from animata.errors import UserError
+from animata.evolve.registry import OPTIMIZERS
+from animata.run.rundir import RUN_MARKERS, RunDir
 
-OPTIMIZERS = ("ga", "cmaes")
 OUTPUTS = ("compare.csv", "compare.png", "compare.json")
 CSV_COLUMNS = ["optimizer", "runs", "evaluations", "final_best_median", "final_best_min", "final_best_max",
                "threshold", "reached", "evals_to_threshold_median", "seconds_to_threshold_median",
@@ -105,7 +107,6 @@ def run_configs(scenario: str, optimizers: list[str], seeds: list[int], preset: 
 
 def check_out(out: Path, force: bool, resume_runs: bool) -> None:
     """Refuse an output directory that already holds comparison results, unless asked to reuse or overwrite."""
-    from animata.run import RUN_MARKERS
     if force and resume_runs:
         raise UserError("--force and --resume-runs contradict each other; choose one")
     if out.exists() and not out.is_dir():
@@ -132,30 +133,24 @@ def _comparable(cfg: config_mod.Config) -> dict:
 def run_state(run_dir: Path, cfg: config_mod.Config) -> str:
     """'finished' (a complete run of exactly this configuration), 'partial' (a checkpoint of it to
     resume) or 'none'; UserError if run_dir holds a run of a different configuration."""
-    if not (run_dir / "config.toml").is_file():
+    run = RunDir(run_dir)
+    if not run.config_file.is_file():
         return "none"  # nothing, or leftovers without a config: started anew (overwritten)
-    stored = config_mod.from_dict(config_mod.read_toml(run_dir / "config.toml"), str(run_dir / "config.toml"))
+    stored = run.stored_config()
     a, b = _comparable(stored), _comparable(cfg)
     g_stored, g_cfg = a["run"].pop("generations"), b["run"].pop("generations")
     if a != b or g_stored > g_cfg:
         raise UserError(f"{run_dir} holds a run with a different configuration; use --force to overwrite it")
-    rows = read_rows(run_dir / "history.csv")
-    if len(rows) >= cfg.run.generations and (run_dir / "best.json").is_file():
+    if len(run.history_rows()) >= cfg.run.generations and run.is_run():
         return "finished"
-    return "partial" if (run_dir / "checkpoint.json").is_file() else "none"
-
-
-def read_rows(path: Path) -> list[dict]:
-    if not path.is_file():
-        return []
-    with path.open() as fh:
-        return list(csv.DictReader(fh))
+    return "partial" if run.checkpoint_file.is_file() else "none"
 
 
 def load_history(run_dir: Path, optimizer: str | None = None, seed: int | None = None,
                  generations: int | None = None) -> History:
     """A run's curve from its history.csv (the first `generations` rows if given)."""
-    rows = read_rows(Path(run_dir) / "history.csv")
+    run = RunDir(run_dir)
+    rows = run.history_rows()
     if generations is not None:
         rows = rows[:generations]
     if not rows:
@@ -164,7 +159,7 @@ def load_history(run_dir: Path, optimizer: str | None = None, seed: int | None =
     best = np.array([float(r["best_so_far"]) for r in rows])
     secs = np.cumsum([float(r["seconds"]) for r in rows])
     if optimizer is None or seed is None:
-        cfg = config_mod.read_toml(Path(run_dir) / "config.toml").get("run", {})
+        cfg = config_mod.read_toml(run.config_file).get("run", {})
         optimizer = optimizer or cfg.get("optimizer", "?")
         seed = cfg.get("seed", -1) if seed is None else seed
     return History(optimizer, int(seed), ev, best, secs, Path(run_dir))
@@ -268,19 +263,9 @@ def table_text(c: Comparison) -> str:
         f"\nthreshold {c.threshold:.6g} ({c.threshold_rule}); medians over seeds, a seed that never reaches it counts as never"
 
 
-def _json_clean(x):
-    if isinstance(x, float):
-        return x if math.isfinite(x) else None
-    if isinstance(x, dict):
-        return {k: _json_clean(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_json_clean(v) for v in x]
-    return x
-
-
 def json_text(c: Comparison) -> str:
     """JSON of the comparison; 'not reached' (infinite) values are null."""
-    return json.dumps(_json_clean(c.to_dict()), indent=2)
+    return json.dumps(json_ready(c.to_dict()), indent=2)
 
 
 def _on_grid(h: History, grid: np.ndarray) -> np.ndarray:
@@ -327,10 +312,9 @@ def plot(histories: list[History], path: Path, threshold: float | None = None, t
 def toward_light_bl(run_dir: Path) -> tuple[float, list[str]]:
     """Mean over start patterns of the best genome's progress toward the light, in body lengths
     (after the first second, as `animata analyze` measures it), and the gait class per pattern."""
-    from animata.cli.analyze import analyze_run
-    from animata.world import scenario as scenario_mod
-    cfg = config_mod.read_toml(Path(run_dir) / "config.toml")
-    n = len(scenario_mod.load(cfg["run"]["scenario"]).patterns)
+    from animata.analysis.report import analyze_run
+    run = RunDir(run_dir)
+    n = len(run.scenario(run.stored_config()).patterns)
     creatures = [c for p in range(n) for c in analyze_run(run_dir, pattern=p)["creatures"]]
     return (float(np.mean([c.get("toward_bl", math.nan) for c in creatures])),
             [str(c.get("gait")) for c in creatures])

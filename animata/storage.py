@@ -24,6 +24,8 @@ import numpy as np
 from animata.errors import UserError
 
 FORMAT = "animata-checkpoint-1"
+CHECKPOINT_JSON = "checkpoint.json"  # the commit point
+CHECKPOINT_NPZ = "checkpoint.npz"
 NEXT_NPZ = "checkpoint.next.npz"
 
 
@@ -112,6 +114,24 @@ def atomic_dir(path: Path):
     _fsync_dir(path.parent)
 
 
+def nearest_existing(p: Path) -> Path:
+    """p itself, or its nearest ancestor that exists (where a new file or folder would be created)."""
+    p = Path(os.path.abspath(p))
+    while not p.exists() and p != p.parent:
+        p = p.parent
+    return p
+
+
+def probe_writable(d: Path) -> None:
+    """Create and delete a temporary file in d, or OSError (access() says yes to root even on
+    read-only mounts)."""
+    try:
+        with tempfile.TemporaryFile(dir=d):
+            pass
+    except OSError as e:
+        raise OSError(e.errno, e.strerror) from None
+
+
 def _jsonable(v):
     if isinstance(v, np.generic):
         v = v.item()
@@ -147,8 +167,8 @@ def save_checkpoint(run_dir: Path, state: dict, meta: dict) -> None:
     if nxt.is_file():  # a crash between an earlier commit and its rename: finish that commit first,
         _finish_commit(run_dir)  # or the write below would destroy the only copy of its arrays
     atomic_write(nxt, blob)
-    atomic_write_text(run_dir / "checkpoint.json", text)  # commit point
-    os.replace(nxt, run_dir / "checkpoint.npz")
+    atomic_write_text(run_dir / CHECKPOINT_JSON, text)  # commit point
+    os.replace(nxt, run_dir / CHECKPOINT_NPZ)
     _fsync_dir(run_dir)
 
 
@@ -157,18 +177,18 @@ def _finish_commit(run_dir: Path) -> None:
     committed checkpoint.json names (otherwise it is a stale, uncommitted write: leave it)."""
     nxt = run_dir / NEXT_NPZ
     try:
-        sha = json.loads((run_dir / "checkpoint.json").read_bytes()).get("sha256")
+        sha = json.loads((run_dir / CHECKPOINT_JSON).read_bytes()).get("sha256")
     except (OSError, ValueError, UnicodeDecodeError, AttributeError):
         return
     if sha and hashlib.sha256(nxt.read_bytes()).hexdigest() == sha:
-        os.replace(nxt, run_dir / "checkpoint.npz")
+        os.replace(nxt, run_dir / CHECKPOINT_NPZ)
         _fsync_dir(run_dir)
 
 
 def load_checkpoint(run_dir: Path) -> tuple[dict, dict]:
     """(state, meta), or UserError if missing, foreign, tampered or truncated."""
     run_dir = Path(run_dir)
-    jp, npz = run_dir / "checkpoint.json", run_dir / "checkpoint.npz"
+    jp, npz = run_dir / CHECKPOINT_JSON, run_dir / CHECKPOINT_NPZ
     if not jp.is_file():
         raise UserError(f"{run_dir}: no checkpoint to resume (checkpoint.json missing)")
     try:

@@ -18,7 +18,7 @@ def tiny_run(out: Path, scenario: str = "ground", creature: str | None = None, s
                                            "episode": {"steps": steps}})
     evolve(cfg, out, progress=False, log=lambda s: None)
     from animata.render.products import render_products
-    from animata.replay import replay_run
+    from animata.run.replay import replay_run
     model, traj = replay_run(out, 0)
     render_products(model, traj, out, video="best.mp4" if video else None, html="viewer.html", gltf="best.glb",
                     plots="plots", history_csv=out / "history.csv", progress=False)

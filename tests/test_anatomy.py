@@ -55,7 +55,7 @@ def walker_run(tmp_path_factory):
 
 
 def test_box_walker_run_gets_limb_metrics_and_says_why_no_wave(walker_run, capsys):
-    from animata.cli.analyze import analyze_run
+    from animata.analysis.report import analyze_run
     from animata.cli.main import main
     c = analyze_run(walker_run)["creatures"][0]
     assert set(c["duty_factor"]) == {"foot_fl", "foot_fr", "foot_hl", "foot_hr"}

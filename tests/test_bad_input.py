@@ -292,7 +292,7 @@ def _corrupt(run: Path, how: str, other: Path) -> str:
             del state["rng"]
             frag = "checkpoint state is incomplete or inconsistent (KeyError: 'rng')"
         elif how == "re-saved as another optimizer's":
-            state["optimizer"] = "cmaes"
+            state["name"] = "cmaes"
             frag = "checkpoint was written by optimizer 'cmaes' but the run uses 'ga'"
         else:
             meta["generation"] = 7

@@ -19,7 +19,7 @@ pytestmark = pytest.mark.xdist_group("blender")
 @pytest.fixture(scope="module")
 def run(tmp_path_factory):
     out = tiny_run(tmp_path_factory.mktemp("blender") / "run", video=False)
-    from animata.replay import replay_run
+    from animata.run.replay import replay_run
     model, traj = replay_run(out, 0)
     return out, model, traj
 

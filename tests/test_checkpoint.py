@@ -126,7 +126,7 @@ def test_every_generation_leaves_a_valid_checkpoint(tmp_path):
     cfg = config.build("paper", None, {"run": {"seed": 5, "generations": 3, "workers": 1},
                                        "ga": {"population": 4}, "episode": {"steps": 20}})
     snaps = []
-    import animata.run as run_mod
+    import animata.run.loop as run_mod
     real = run_mod.save_checkpoint
 
     def spy(run_dir, state, meta):  # a real save, then a real load of what was just written
@@ -158,7 +158,10 @@ def test_atomic_write_replaces_whole_or_not_at_all(tmp_path):
 _MEASURE = r"""
 import resource, sys, json
 from animata import config
-from animata.run import world_for, make_optimizer, memory_estimate
+from animata.control.controller import layout_for
+from animata.evolve import registry
+from animata.run.memory import memory_estimate
+from animata.world.load import load_world
 from animata.evaluate.local import LocalEvaluator
 scen, pop = sys.argv[1], int(sys.argv[2])
 cfg = config.build("paper", None, {"run": {"scenario": scen, "workers": 1}, "ga": {"population": pop},
@@ -166,13 +169,13 @@ cfg = config.build("paper", None, {"run": {"scenario": scen, "workers": 1}, "ga"
 def status(key):  # bytes of one /proc/self/status field
     with open("/proc/self/status") as f:
         return next(int(l.split()[1]) * 1024 for l in f if l.startswith(key + ":"))
-w = world_for(cfg)
+w = load_world(cfg)
 # the peak of the evaluation alone: reset the high-water mark once the interpreter, numpy and MuJoCo
 # are loaded (Linux: 5 > clear_refs sets VmHWM to the current RSS)
 with open("/proc/self/clear_refs", "w") as f:
     f.write("5")
 base = status("VmRSS")
-opt = make_optimizer(cfg, w)
+opt = registry.make(cfg, layout_for(w, cfg))
 ev = LocalEvaluator(w, cfg, pop)
 ev.evaluate(opt.ask())
 e = memory_estimate(cfg, w)
@@ -206,9 +209,10 @@ def test_memory_estimate_matches_a_real_evaluation(scenario):
 
 def test_estimate_uses_the_compiled_model():
     import mujoco
-    from animata.run import memory_estimate, world_for
+    from animata.run.memory import memory_estimate
+    from animata.world.load import load_world
     cfg = config.build("paper", None, {"run": {"workers": 2}, "ga": {"population": 10}})
-    w = world_for(cfg)
+    w = load_world(cfg)
     e = memory_estimate(cfg, w)
     d = mujoco.MjData(w.model)
     assert e["threads"] == 2 * (d.nbuffer + d.narena)
@@ -219,9 +223,10 @@ def test_estimate_uses_the_compiled_model():
 
 
 def test_absurd_population_is_refused_before_allocating():
-    from animata.run import estimate_memory, world_for
+    from animata.run.memory import estimate_memory
+    from animata.world.load import load_world
     cfg = config.build("paper", None, {"ga": {"population": 10**7}})
-    w = world_for(cfg)
+    w = load_world(cfg)
     before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     with pytest.raises(UserError, match=r"run would need about \d+\.\d GiB for 40000000 simulations"):
         estimate_memory(cfg, w)

@@ -8,9 +8,11 @@ import pytest
 
 from animata import config
 from animata.creature.loader import load_creature
-from animata.evaluate.episode import Simulator, layout_for
-from animata.replay import replay_run, simulate_genome
-from animata.run import evolve, world_for
+from animata.control.controller import layout_for
+from animata.evaluate.episode import Simulator
+from animata.run.replay import replay_run, simulate_genome
+from animata.run import evolve
+from animata.world.load import load_world
 
 ROOT = Path(__file__).resolve().parents[1]
 TIMING = {"seconds", "evals_per_s"}
@@ -39,7 +41,7 @@ def test_same_seed_same_history_for_1_and_2_workers(tmp_path):
 
 def test_a_simulations_result_does_not_depend_on_its_batch(tmp_path):
     cfg = small()
-    world = world_for(cfg)
+    world = load_world(cfg)
     lay = layout_for(world, cfg)
     g = np.random.default_rng(0).uniform(-1, 1, (3, lay.n_genes))
     big = Simulator(world, cfg, 3 * 4, 2).run(g, [0, 1, 2, 3], 40)
@@ -67,7 +69,7 @@ def test_a_different_creature_evolves(tmp_path):
     res = evolve(cfg, tmp_path / "s", progress=False)
     assert res.generations == 3 and np.isfinite(res.best_fitness)
     best = json.loads((tmp_path / "s" / "best.json").read_text())
-    lay = layout_for(world_for(cfg), cfg)
+    lay = layout_for(load_world(cfg), cfg)
     assert best["n_genes"] == lay.n_genes
     assert lay.n_dof == len(info.dof_joints) and lay.n_sensors == len(info.sensors)
     assert (tmp_path / "s" / "creature.xml").read_text() == info.xml

@@ -4,6 +4,7 @@ import json
 import numpy as np
 import pytest
 
+from animata import config
 from animata.config import GASection
 from animata.control.controller import Layout
 from animata.evolve import ga
@@ -105,7 +106,7 @@ def test_ga_state_round_trips_through_json_and_continues_identically():
         a.tell(f)
     st = a.state()
     st = {k: (np.array(v) if isinstance(v, np.ndarray) else json.loads(json.dumps(v))) for k, v in st.items()}
-    b = ga.GA.from_state(st, p)
+    b = ga.GA.from_state(st, config.build("paper", overrides={"ga": {"population": 16}}))
     for f in fits[2:]:
         a.tell(f)
         b.tell(f)

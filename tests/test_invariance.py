@@ -39,9 +39,9 @@ def test_water_forces_of_a_simulation_do_not_depend_on_its_batch():
     from mujoco import batch as mjbatch
 
     from animata import config
-    from animata.run import world_for
+    from animata.world.load import load_world
     from animata.world.water import Water
-    world = world_for(config.build("quick", overrides={"run": {"scenario": "water"}}))
+    world = load_world(config.build("quick", overrides={"run": {"scenario": "water"}}))
     m, n = world.model, 48
     water = Water(m, world.scenario.water_surface, bodies=world.creature_bodies.ravel().tolist())
     rng = np.random.default_rng(3)

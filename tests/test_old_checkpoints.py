@@ -39,7 +39,7 @@ def test_a_checkpoint_written_before_the_split_resumes_bit_for_bit(optimizer, tm
 
 
 def test_a_run_written_before_the_split_replays_its_stored_fitness(tmp_path):
-    from animata.replay import replay_run
+    from animata.run.replay import replay_run
     best = json.loads((DATA / "ga" / "best.json").read_text())
     _, traj = replay_run(DATA / "ga", 0)
     assert traj.meta["pattern_fitness"] == best["pattern_fitness"][0]

@@ -25,7 +25,7 @@ def _viewer_facts(path) -> dict:
 
 
 def test_every_product_reports_the_same_speed_and_duty_factors(run):
-    from animata.cli.analyze import analyze_run
+    from animata.analysis.report import analyze_run
     from animata.render.plots import read_numbers
     from animata.render.video import read_metadata
     r = analyze_run(run)
@@ -48,10 +48,10 @@ def test_every_product_reports_the_same_speed_and_duty_factors(run):
 
 
 def test_the_video_caption_shows_those_numbers(run):
-    from animata.cli.analyze import analyze_run
+    from animata.analysis.report import analyze_run
     from animata.render import gl
     from animata.render.video import render_video
-    from animata.replay import replay_run
+    from animata.run.replay import replay_run
     gl.setup()
     model, traj = replay_run(run, 0)
     res = render_video(model, traj, run / "caption.mp4", progress=False)
@@ -102,7 +102,7 @@ def test_first_video_frame_holds_the_whole_creature_and_the_light_marker(run):
 
     from animata.render import creature_bodies, facts
     from animata.render.video import follow_camera
-    from animata.replay import replay_run
+    from animata.run.replay import replay_run
     model, traj = replay_run(run, 0)
     L = facts(model, traj)["body_length_m"]
     look, dist, az, el = follow_camera(model, traj, L)

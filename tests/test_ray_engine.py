@@ -26,7 +26,10 @@ ray = pytest.importorskip("ray")
 from animata import config  # noqa: E402
 from animata.evaluate.local import LocalEvaluator  # noqa: E402
 from animata.evaluate.ray_engine import RayEvaluator  # noqa: E402
-from animata.run import evolve, make_optimizer, world_for  # noqa: E402
+from animata.control.controller import layout_for  # noqa: E402
+from animata.evolve import registry  # noqa: E402
+from animata.run import evolve  # noqa: E402
+from animata.world.load import load_world  # noqa: E402
 
 pytestmark = pytest.mark.xdist_group("ray")
 RAY_BIN = Path(sys.executable).with_name("ray")
@@ -89,10 +92,9 @@ def _history(d: Path):
 
 
 def test_ray_engine_gives_the_local_history_bit_for_bit(cluster, tmp_path, monkeypatch):
-    monkeypatch.setenv("ANIMATA_RAY_ADDRESS", cluster)
     monkeypatch.setenv("ANIMATA_RAY_CPUS_PER_ACTOR", "1")  # 3 actors of 2 individuals each
     local = evolve(_cfg(), tmp_path / "local", progress=False)
-    remote = evolve(_cfg(engine="ray"), tmp_path / "ray", progress=False)
+    remote = evolve(_cfg(engine="ray"), tmp_path / "ray", progress=False, ray_address=cluster)
     assert local.generations == remote.generations == 2
     h_local, h_ray = _history(tmp_path / "local"), _history(tmp_path / "ray")
     assert len(h_local) == 2 and h_local == h_ray
@@ -113,18 +115,17 @@ class _KillFirstActor(RayEvaluator):
             ray.kill(self.actors[0])
 
 
-def test_a_killed_actor_costs_a_retry_not_the_run(cluster, monkeypatch):
-    monkeypatch.setenv("ANIMATA_RAY_ADDRESS", cluster)
+def test_a_killed_actor_costs_a_retry_not_the_run(cluster):
     cfg = _cfg()
     cfg.episode.steps = 120  # long enough for the kill to land while actor 0 is stepping
-    world = world_for(cfg)
+    world = load_world(cfg)
     results = {}
     for name in ("local", "ray"):
-        opt = make_optimizer(cfg, world)
+        opt = registry.make(cfg, layout_for(world, cfg))
         if name == "local":
             ev = LocalEvaluator(world, cfg, cfg.ga.population)
         else:
-            ev = _KillFirstActor(lambda: world_for(cfg), cfg, cfg.ga.population, n_actors=3, cpus_per_actor=1)
+            ev = _KillFirstActor(world, cfg, cfg.ga.population, cluster, n_actors=3, cpus_per_actor=1)
         gens = []
         try:
             for _ in range(2):
@@ -153,13 +154,12 @@ def test_without_ray_the_engine_says_how_to_install_it(tmp_path):
     assert len(lines) == 1 and "pip install 'animata[ray]'" in lines[0]
 
 
-def test_progress_counts_each_finished_slice(cluster, monkeypatch):
+def test_progress_counts_each_finished_slice(cluster):
     """The Ray evaluator reports progress as each remote slice finishes; results are unchanged."""
-    monkeypatch.setenv("ANIMATA_RAY_ADDRESS", cluster)
     cfg = _cfg()
-    world = world_for(cfg)
-    genomes = make_optimizer(cfg, world).ask().copy()
-    ev = RayEvaluator(lambda: world_for(cfg), cfg, cfg.ga.population, n_actors=3, cpus_per_actor=1)
+    world = load_world(cfg)
+    genomes = registry.make(cfg, layout_for(world, cfg)).ask().copy()
+    ev = RayEvaluator(world, cfg, cfg.ga.population, cluster, n_actors=3, cpus_per_actor=1)
     try:
         calls = []
         with_progress = ev.evaluate(genomes, progress=lambda d, t: calls.append((d, t)))

@@ -102,11 +102,11 @@ def _animata(*argv, cwd=None):
 
 @needs_gl
 def test_cli_patterns_all_longer_than_training(small_run, tmp_path):
-    from animata.replay import load_run
+    from animata.run.rundir import RunDir
     from animata.world import scenario as scenario_mod
     d = tmp_path / "run"
     shutil.copytree(small_run, d)
-    cfg, _ = load_run(d)
+    cfg, _ = RunDir(d).load()
     n = len(scenario_mod.load(cfg.run.scenario).patterns)
     r = _animata("render", d, "--patterns", "all", "--steps", "42", "--fps", "10", "--resolution", "160x96",
                  "--camera", "top", "--video", tmp_path / "all.mp4", "--frames", tmp_path / "png", "--force",

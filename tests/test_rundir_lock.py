@@ -12,10 +12,10 @@ from pathlib import Path
 
 import pytest
 
-from animata import rundir_lock
+from animata.run import lock as rundir_lock
 from animata.errors import UserError
 
-HOLD = ("import sys, time; from animata import rundir_lock; "
+HOLD = ("import sys, time; from animata.run import lock as rundir_lock; "
         "h = rundir_lock.acquire(sys.argv[1], 'holder-test'); print('held', flush=True); time.sleep(60)")
 
 
@@ -56,7 +56,7 @@ def test_second_acquire_refused_naming_the_live_pid(tmp_path):
 
 def test_release_lets_the_next_process_in(tmp_path):
     h = rundir_lock.acquire(tmp_path, "first")
-    code = ("import sys; from animata import rundir_lock; from animata.errors import UserError\n"
+    code = ("import sys; from animata.run import lock as rundir_lock; from animata.errors import UserError\n"
             "try:\n    rundir_lock.acquire(sys.argv[1], 'x')\nexcept UserError as e:\n    print(e); sys.exit(3)\n")
     r = subprocess.run([sys.executable, "-c", code, str(tmp_path)], capture_output=True, text=True)
     assert r.returncode == 3 and f"pid {os.getpid()}" in r.stdout

@@ -9,7 +9,7 @@ from animata import config
 from animata.creature.loader import load_creature
 from animata.errors import UserError
 from animata.evaluate.episode import Simulator
-from animata.replay import simulate_genome
+from animata.run.replay import simulate_genome
 from animata.world import scenario as scenario_mod
 from animata.world.builder import build_world
 
@@ -31,7 +31,7 @@ def _world(name, creature):
 
 
 def _genomes(world, cfg, n, seed=0):
-    from animata.evaluate.episode import layout_for
+    from animata.control.controller import layout_for
     return np.random.default_rng(seed).uniform(-1, 1, (n, layout_for(world, cfg).n_genes))
 
 

@@ -13,9 +13,9 @@ from animata.analysis.gait import analyze_trajectory, wrap, yaw_of_quat
 from animata.analysis.sensitivity import probe, simulate
 from animata.config import CPGSection
 from animata.control.cpg import CPG
-from animata.evaluate.episode import layout_for
-from animata.replay import simulate_genome
-from animata.run import world_for
+from animata.control.controller import layout_for
+from animata.run.replay import simulate_genome
+from animata.world.load import load_world
 
 C = CPGSection()
 DT = 1 / 60
@@ -89,7 +89,7 @@ def handset(cfg, world, bend: float, waves: float = 0.0, walk: bool = False, g: 
 @pytest.mark.parametrize("scenario, bend, steps", [("ground", 0.15, 600), ("water", 0.5, 300)])
 def test_a_handset_left_right_asymmetry_turns_the_body(scenario, bend, steps):
     cfg = cfg_for(scenario)
-    world = world_for(cfg)
+    world = load_world(cfg)
     walk = scenario == "ground"
     genomes = np.array([handset(cfg, world, x, 0.5, walk=walk) for x in (-bend, 0.0, bend)])
     r = simulate(world, cfg, genomes, [0.0], steps, blind=False)
@@ -107,7 +107,7 @@ def test_a_handset_left_right_asymmetry_turns_the_body(scenario, bend, steps):
 
 def test_a_handset_phase_coupling_makes_a_head_to_tail_wave_that_swims():
     cfg = cfg_for("water")
-    world = world_for(cfg)
+    world = load_world(cfg)
     traj, res = simulate_genome(world, cfg, handset(cfg, world, 0.0, 0.75), 2, 600)
     c = analyze_trajectory(traj, world.model)["creatures"][0]
     w = c["body_wave"]
@@ -124,7 +124,7 @@ def test_random_genomes_see_the_light_ten_times_more_than_the_literal_controller
     new, old = cfg_for("ground"), cfg_for("ground", "literal")
     out = {}
     for name, cfg in (("new", new), ("literal", old)):
-        world = world_for(cfg)
+        world = load_world(cfg)
         genomes = np.random.default_rng(0).uniform(-1, 1, (8, layout_for(world, cfg).n_genes))
         out[name] = probe(world, cfg, genomes, 300)
     dh_new = out["new"]["seeing_minus_blind_heading_deg_median"]

@@ -11,7 +11,7 @@ import time
 import pytest
 
 ANIMATA = [sys.executable, "-m", "animata"]
-HAS_LOCK_MODULE = importlib.util.find_spec("animata.rundir_lock") is not None
+HAS_LOCK_MODULE = importlib.util.find_spec("animata.run.lock") is not None
 
 
 def animata(*argv, timeout=300):
@@ -95,7 +95,7 @@ time.sleep(120)
     assert s["state"] == "stopped" and s["writer"] is None
 
 
-@pytest.mark.skipif(not HAS_LOCK_MODULE, reason="needs the run lock (animata.rundir_lock)")
+@pytest.mark.skipif(not HAS_LOCK_MODULE, reason="needs the run lock (animata.run.lock)")
 def test_running_evolve(tmp_path):
     out = tmp_path / "live"
     p = _start(out)

@@ -10,8 +10,10 @@ from animata.config import CPGSection
 from animata.control.controller import Layout
 from animata.control.cpg import CPG
 from animata.errors import UserError
-from animata.evaluate.episode import Simulator, layout_for
-from animata.run import _config_sha, world_for
+from animata.control.controller import layout_for
+from animata.evaluate.episode import Simulator
+from animata.run.resume import config_sha
+from animata.world.load import load_world
 
 C = CPGSection()
 
@@ -58,9 +60,9 @@ def test_neutral_extensions_keep_the_config_hash_of_older_runs():
     d8 = changed.to_dict()
     d8["ann"].pop("light_gain")
     assert config.from_dict(d8, "older run").ann.light_gain == 1.0
-    assert _config_sha(older) == _config_sha(cfg)
-    assert _config_sha(config.build("quick", overrides={"cpg": {"posture": 1.0}})) != _config_sha(cfg)
-    assert _config_sha(config.build("quick", overrides={"ann": {"light_gain": 2.0}})) != _config_sha(cfg)
+    assert config_sha(older) == config_sha(cfg)
+    assert config_sha(config.build("quick", overrides={"cpg": {"posture": 1.0}})) != config_sha(cfg)
+    assert config_sha(config.build("quick", overrides={"ann": {"light_gain": 2.0}})) != config_sha(cfg)
 
 
 def test_bad_posture_or_light_gain_is_refused():
@@ -79,7 +81,7 @@ def test_light_gain_changes_what_the_ann_reads_not_the_fitness():
     d = config.build("quick", overrides=base).to_dict()
     d["ann"].pop("light_gain")
     paper = config.from_dict(d, "older run")
-    world = world_for(paper)
+    world = load_world(paper)
     genome = np.random.default_rng(4).uniform(-1, 1, (1, layout_for(world, paper).n_genes))
     out = {}
     for key, cfg in (("paper", paper), *cfgs.items()):
@@ -96,7 +98,7 @@ def _spine_yaw_angle(offset_sign: float, gain_bias: float, scenario: str, steps=
     to v = 1 (sign +1), 0.5 (0) or 0 (-1) and every other output sits mid-range."""
     cfg = config.build("quick", overrides={"cpg": {"posture": 1.0}, "ann": {"hidden": 0},
                                            "run": {"scenario": scenario}})
-    world = world_for(cfg)
+    world = load_world(cfg)
     lay = layout_for(world, cfg)
     n = world.n_dof
     genome = np.zeros(lay.n_genes)
@@ -128,14 +130,14 @@ def test_set_option_parses_toml_values_and_bare_words():
 
 def test_a_posture_run_replays_to_the_fitness_it_was_selected_with(tmp_path):
     import json
-    from animata.replay import replay_run
+    from animata.run.replay import replay_run
     from animata.run import evolve
     cfg = config.build("quick", overrides={"run": {"generations": 2, "seed": 5, "scenario": "water"},
                                            "ga": {"population": 6}, "episode": {"steps": 40},
                                            "cpg": {"posture": 1.0, "phase_synapses": False}})
     evolve(cfg, tmp_path / "r", progress=False)
     best = json.loads((tmp_path / "r" / "best.json").read_text())
-    assert best["n_genes"] == layout_for(world_for(cfg), cfg).n_genes == 1316 + 36 * 9
+    assert best["n_genes"] == layout_for(load_world(cfg), cfg).n_genes == 1316 + 36 * 9
     for p in range(4):
         _, traj = replay_run(tmp_path / "r", p)
         assert traj.meta["pattern_fitness"] == best["pattern_fitness"][p]

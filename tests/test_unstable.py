@@ -35,12 +35,14 @@ def unstable(tmp_path_factory) -> tuple[Path, Path]:
 def test_diverging_individuals_get_minus_inf(unstable):
     from animata import config
     from animata.evaluate.local import LocalEvaluator
-    from animata.run import make_optimizer, world_for
+    from animata.control.controller import layout_for
+    from animata.evolve import registry
+    from animata.world.load import load_world
     cfg_file, creature = unstable
     cfg = config.build("paper-literal", cfg_file, {"run": {"creature": str(creature), "workers": 1, "seed": 0},
                                            "ga": {"population": 8}, "episode": {"steps": 40}})
-    world = world_for(cfg)
-    res = LocalEvaluator(world, cfg, 8).evaluate(make_optimizer(cfg, world).ask())
+    world = load_world(cfg)
+    res = LocalEvaluator(world, cfg, 8).evaluate(registry.make(cfg, layout_for(world, cfg)).ask())
     assert 0 < res.unstable.sum() < 8, res.unstable  # some, not all, diverge
     assert np.all(res.fitness[res.unstable] == -np.inf)
     assert np.all(np.isfinite(res.fitness[~res.unstable]))

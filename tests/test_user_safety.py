@@ -1,7 +1,7 @@
 """Nothing a user does loses a run: real `animata` processes, real signals.
 
 - two processes on one run directory: the second is refused naming the first's pid; the first's
-  run is untouched and resumes (the run lock, animata/rundir_lock.py);
+  run is untouched and resumes (the run lock, animata/run/lock.py);
 - Ctrl-C during a render leaves the previous products byte for byte; an incomplete product (as an
   older version or a crash left it) is re-rendered without --force, complete ones are kept;
 - SIGTERM inside a very long generation stops within 5 s and says truthfully that nothing was saved;
@@ -90,7 +90,7 @@ def test_second_run_on_a_live_folder_is_refused_and_the_first_resumes(tmp_path):
                          f"pid {a.pid}")
         one_line_refusal(animata("render", d, "--no-video", "--force", "--quiet"), f"pid {a.pid}")
         assert sha(d / "config.toml") == cfg and a.poll() is None  # the first run goes on, untouched
-        from animata import rundir_lock
+        from animata.run import lock as rundir_lock
         assert rundir_lock.holder(d)["pid"] == a.pid
     finally:
         a.send_signal(signal.SIGTERM)
@@ -106,7 +106,7 @@ def test_second_run_on_a_live_folder_is_refused_and_the_first_resumes(tmp_path):
                 "--no-progress")
     assert r.returncode == 0, r.stderr
     assert generations(d) == g + 1
-    from animata import rundir_lock
+    from animata.run import lock as rundir_lock
     assert rundir_lock.holder(d) is None  # released at exit
 
 

@@ -15,8 +15,9 @@ from pathlib import Path
 from animata.analysis.figures import paths_figure, spine_figure
 from animata.analysis.gait import analyze_trajectory
 from animata.analysis.variants import replay_variant
-from animata.cli.analyze import _clean
-from animata.run import is_run_dir
+from animata.analysis.report import json_ready
+from animata.run.rundir import RunDir
+from animata.storage import atomic_write_text
 from animata.world import scenario as scenario_mod
 
 
@@ -124,7 +125,7 @@ def main(argv=None) -> int:
     runs, img = Path(a.runs), Path(a.img)
     res: dict = {}
     t0 = time.time()
-    have = {n: runs / n for n in ("ground", "water", "obstacle", "swarm", "shore") if is_run_dir(runs / n)}
+    have = {n: runs / n for n in ("ground", "water", "obstacle", "swarm", "shore") if RunDir(runs / n).is_run()}
     for name, run in have.items():
         n_pat = len(scenario_mod.load(name).patterns)
         res[name] = {"full": [], "summary": []}
@@ -171,9 +172,9 @@ def main(argv=None) -> int:
             res[f"swarm_variants{tag}"] = cmp
     res["seconds"] = time.time() - t0
     Path(a.out).parent.mkdir(parents=True, exist_ok=True)
-    Path(a.out).write_text(json.dumps(_clean(res), indent=1))
-    Path(a.out).with_suffix(".md").write_text(markdown(_clean(res)))
-    print(json.dumps(_clean({k: (v["summary"] if isinstance(v, dict) and "summary" in v else v)
+    atomic_write_text(Path(a.out), json.dumps(json_ready(res), indent=1))
+    atomic_write_text(Path(a.out).with_suffix(".md"), markdown(json_ready(res)))
+    print(json.dumps(json_ready({k: (v["summary"] if isinstance(v, dict) and "summary" in v else v)
                              for k, v in res.items()}), indent=1))
     return 0
 

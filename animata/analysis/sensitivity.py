@@ -15,12 +15,15 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from pathlib import Path
 
 import numpy as np
 
 from animata.analysis.gait import wrap, yaw_of_quat
 from animata.config import Config
+from animata.control.controller import layout_for
 from animata.evaluate.episode import Simulator
+from animata.run.rundir import RunDir
 from animata.world.builder import World
 from animata.world.scenario import Light, Pattern
 
@@ -167,3 +170,25 @@ def held_out(world: World, cfg: Config, genome: np.ndarray, yaws_deg: list[float
     return [{"yaw_deg": float(y), "heading_error_final_deg": {"seeing": float(he[0, i]), "blind": float(he[1, i])},
              "toward_bl": {"seeing": float(tw[0, i]), "blind": float(tw[1, i])}}
             for i, y in enumerate(yaws_deg)]
+
+
+def run_report(run_dir: Path) -> dict:
+    """`animata analyze DIR --sensitivity` as data: the probes of the run's best genome and of random
+    genomes, and the best genome at start bearings it never trained on."""
+    run = RunDir(run_dir)
+    cfg, best = run.load()
+    world = run.world(cfg)
+    genome = np.asarray(best["genome"], dtype=np.float64)
+    layout = layout_for(world, cfg)
+    rng = np.random.default_rng(cfg.run.seed)
+    r = cfg.ga.init_range
+    random = rng.uniform(-r, r, size=(RANDOM_GENOMES, layout.n_genes))
+    steps = int(round(HELD_OUT_S * world.dt ** -1))
+    held = held_out(world, cfg, genome, HELD_OUT_YAWS, steps)
+    he = np.array([[h["heading_error_final_deg"]["seeing"], h["heading_error_final_deg"]["blind"]] for h in held])
+    return {"run_dir": str(run_dir), "scenario": cfg.run.scenario, "generation": best.get("generation"),
+            "best": probe(world, cfg, genome[None], PROBE_STEPS),
+            "random": probe(world, cfg, random, PROBE_STEPS),
+            "held_out": {"seconds": HELD_OUT_S, "yaws": held,
+                         "heading_error_final_deg_median": {"seeing": float(np.median(he[:, 0])),
+                                                            "blind": float(np.median(he[:, 1]))}}}

@@ -18,16 +18,16 @@ from pathlib import Path
 
 from animata.analysis.gait import analyze_trajectory
 from animata.analysis.variants import replay_variant
-from animata.replay import load_run
+from animata.run.rundir import RunDir
 from animata.world import scenario as scenario_mod
 
 
 def held_out_row(run: Path) -> dict:
     import numpy as np
     from animata.analysis.sensitivity import HELD_OUT_S, HELD_OUT_YAWS, held_out
-    from animata.run import world_for
-    cfg, best = load_run(run)
-    world = world_for(cfg, run)
+    rd = RunDir(run)
+    cfg, best = rd.load()
+    world = rd.world(cfg)
     rows = held_out(world, cfg, np.asarray(best["genome"], dtype=np.float64), HELD_OUT_YAWS,
                     int(round(HELD_OUT_S / world.dt)))
     he = np.array([[r["heading_error_final_deg"]["seeing"], r["heading_error_final_deg"]["blind"]] for r in rows])
@@ -36,7 +36,7 @@ def held_out_row(run: Path) -> dict:
 
 
 def steering_row(run: Path) -> dict:
-    cfg, best = load_run(run)
+    cfg, best = RunDir(run).load()
     n_pat = len(scenario_mod.load(cfg.run.scenario).patterns)
     row = {"run": str(run), "scenario": cfg.run.scenario, "light_gain": cfg.ann.light_gain,
            "posture": cfg.cpg.posture, "temperature": cfg.ann.temperature,

@@ -16,7 +16,9 @@ import numpy as np
 
 from animata.errors import UserError
 from animata.evaluate.episode import Simulator
-from animata.replay import load_run, simulate_genome
+from animata.run.memory import check_replay_memory
+from animata.run.replay import simulate_genome
+from animata.run.rundir import RunDir
 
 
 class _ZeroOptical(Simulator):
@@ -39,32 +41,27 @@ def replay_variant(run_dir: Path, pattern: int = 0, scenario: str | None = None,
                    blind_to_others: bool = False, steps: int | None = None, genome: str = "best"):
     """(model, Trajectory, world) of the run's best genome (or the best of generation 0 with
     genome="generation0") under the requested variant."""
-    from animata.run import world_for
     from animata.world import scenario as scenario_mod
     run_dir = Path(run_dir)
-    cfg, best = load_run(run_dir)
+    run = RunDir(run_dir)
+    cfg, best = run.load()
     if genome != "best":
-        import json
-        f = run_dir / f"{genome}.json"
-        if genome != "generation0" or not f.is_file():
-            raise UserError(f"{run_dir}: no genome '{genome}' (choose best or generation0; {f.name} missing)")
-        best = json.loads(f.read_text())
+        best = run.genome_record(genome)
     trained_in = cfg.run.scenario
     if scenario:
         scenario_mod.load(scenario)  # unknown: UserError
         cfg = dataclasses.replace(cfg, run=dataclasses.replace(cfg.run, scenario=scenario))
-    world = world_for(cfg, run_dir)
+    world = run.world(cfg)
     if blind_to_others:
         world.scenario = dataclasses.replace(world.scenario, perceive_brightness=0.0)
     n = len(world.scenario.patterns)
     if not 0 <= pattern < n:
         raise UserError(f"--pattern must be in [0, {n - 1}] for scenario {world.scenario.name}, got {pattern}")
-    from animata.replay import check_replay_memory
     check_replay_memory(world, steps or cfg.episode.steps)
     cls = _ZeroOptical if zero_optical else Simulator
     meta = {"generation": best["generation"], "fitness": best["fitness"], "optimizer": best.get("optimizer", "ga"),
             "run_dir": str(run_dir), "zero_optical": zero_optical, "blind_to_others": blind_to_others,
             "trained_in": trained_in, "genome": genome, "stored_pattern_fitness": _stored(best, pattern)}
-    # the same code path as animata.replay: the fitness run, bit for bit
+    # the same code path as animata.run.replay: the fitness run, bit for bit
     traj, _ = simulate_genome(world, cfg, np.asarray(best["genome"], dtype=np.float64), pattern, steps, meta, cls)
     return world.model, traj, world

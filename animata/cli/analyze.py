@@ -29,58 +29,19 @@ def add_parser(sub) -> None:
     p.set_defaults(func=run)
 
 
-def analyze_run(run_dir, pattern: int = 0, scenario: str | None = None, zero_optical: bool = False,
-                blind_to_others: bool = False, steps: int | None = None, skip_s: float = 1.0, save=None,
-                genome: str = "best") -> dict:
-    from animata.analysis.gait import analyze_trajectory
-    from animata.analysis.variants import replay_variant
-    model, traj, _ = replay_variant(Path(run_dir), pattern, scenario, zero_optical, blind_to_others, steps,
-                                    genome)
-    if save:
-        traj.save(save)
-    out = analyze_trajectory(traj, model, skip_s=skip_s)
-    out.update({"run_dir": str(run_dir), "trained_in": traj.meta.get("trained_in"),
-                "zero_optical": zero_optical, "blind_to_others": blind_to_others})
-    # the replay's own score of this pattern beside the run's record of it: the same simulation
-    # must give the same number (a mismatch: an edited best.json, another animata or MuJoCo)
-    replay = traj.meta.get("pattern_fitness")
-    stored = traj.meta.get("stored_pattern_fitness")
-    out["replay_pattern_fitness"], out["stored_pattern_fitness"] = replay, stored
-    out["unstable"] = bool(traj.meta.get("unstable"))
-    if scenario or zero_optical or blind_to_others or steps is not None or stored is None:
-        out["fitness_check"] = "not comparable"  # a variant, another length, or no record
-    elif out["unstable"] or replay is None or not math.isclose(replay, stored, rel_tol=1e-9, abs_tol=1e-9):
-        out["fitness_check"] = "mismatch"
-    else:
-        out["fitness_check"] = "match"
-    return out
-
-
 def _check_save(p: Path) -> None:
     """--save: its folder must exist and take a new file; one line otherwise."""
     from animata.errors import UserError
-    from animata.run import _probe_writable
+    from animata.storage import probe_writable
     if p.is_dir():
         raise UserError(f"--save {p}: is a directory; give a file name (e.g. {p / 'replay.npz'})")
     folder = p.parent if str(p.parent) else Path(".")
     if not folder.is_dir():
         raise UserError(f"--save {p}: folder {folder} does not exist")
     try:
-        _probe_writable(folder)
+        probe_writable(folder)
     except OSError as e:
         raise UserError(f"--save {p}: folder {folder} is not writable ({e.strerror})") from None
-
-
-def _clean(x):
-    if isinstance(x, float):
-        return x if math.isfinite(x) else None
-    if isinstance(x, dict):
-        return {k: _clean(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_clean(v) for v in x]
-    if hasattr(x, "item"):
-        return _clean(x.item())
-    return x
 
 
 def _f(v, fmt=".3g", unit=""):
@@ -173,9 +134,10 @@ def text_report(r: dict) -> str:
 
 
 def run(args) -> int:
+    from animata.analysis.report import analyze_run, json_ready
     from animata.config import MAX_COUNT
     from animata.errors import UserError
-    from animata.replay import load_run
+    from animata.run.rundir import RunDir
     if args.steps is not None and args.steps < 10:
         raise UserError(f"--steps must be >= 10, got {args.steps}")
     if args.steps is not None and args.steps > MAX_COUNT:
@@ -185,7 +147,8 @@ def run(args) -> int:
         return run_sensitivity(args)
     if args.skip is not None and (not math.isfinite(args.skip) or args.skip < 0):
         raise UserError(f"--skip must be a finite number of seconds >= 0, got {args.skip}")
-    cfg, _ = load_run(Path(args.run_dir))
+    run = RunDir(args.run_dir)
+    cfg, _ = run.load()
     steps = args.steps or cfg.episode.steps
     duration = steps / cfg.episode.control_hz
     if args.skip is None:  # the default, 1 s, as far as a short episode allows (as before)
@@ -197,7 +160,7 @@ def run(args) -> int:
         _check_save(Path(args.save))
     if args.all_patterns:
         from animata.world import scenario as scenario_mod
-        n = len(scenario_mod.load(args.scenario or cfg.run.scenario).patterns)
+        n = len(scenario_mod.load(args.scenario).patterns if args.scenario else run.scenario(cfg).patterns)
         patterns = list(range(n))
     else:
         patterns = [args.pattern]
@@ -207,7 +170,7 @@ def run(args) -> int:
                for p in bar(patterns, len(patterns) > 1 and not getattr(args, "no_progress", False),
                             desc="analyze", unit="pattern")]
     if args.json:
-        data = _clean(results if args.all_patterns else results[0])
+        data = json_ready(results if args.all_patterns else results[0])
         print(json.dumps(data, indent=2))
     else:
         print("\n\n".join(text_report(r) for r in results))

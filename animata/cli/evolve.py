@@ -1,6 +1,7 @@
 """`animata evolve SCENARIO`: evolve a controller, then write its animation."""
 from __future__ import annotations
 
+import os
 import sys
 from pathlib import Path
 
@@ -21,7 +22,8 @@ def add_parser(sub) -> None:
     p.add_argument("--creature", metavar="PATH", help="MJCF creature file (default: built-in salamander)")
     p.add_argument("--optimizer", choices=["ga", "cmaes"])
     p.add_argument("--engine", choices=["local", "ray"])
-    p.add_argument("--address", help="Ray cluster address (with --engine ray)")
+    p.add_argument("--address", default=os.environ.get("ANIMATA_RAY_ADDRESS"),
+                   help="Ray cluster address (with --engine ray; default $ANIMATA_RAY_ADDRESS, else a Ray of its own)")
     p.add_argument("--out", metavar="DIR", help="run directory (default: runs/SCENARIO)")
     p.add_argument("--resume", action="store_true", help="continue the run in --out from its checkpoint")
     p.add_argument("--force", action="store_true", help="overwrite a run already in --out")
@@ -83,17 +85,15 @@ def run(args) -> int:
                  (config.read_toml(args.config) if args.config else {}), overrides):
         for section, vals in part.items():
             explicit.setdefault(section, {}).update(vals)
-    if cfg.run.engine == "ray" and args.address:
-        import os
-        os.environ["ANIMATA_RAY_ADDRESS"] = args.address
     if args.creature:
         from animata.creature.loader import load_creature
         load_creature(cfg.run.creature)  # malformed creature: refuse before anything is written
     out = Path(args.out or f"runs/{Path(args.scenario).stem}")
-    from animata import rundir_lock
     from animata.run import evolve
+    from animata.run import lock as rundir_lock
     res = evolve(cfg, out, resume=args.resume, force=args.force, progress=not args.no_progress,
-                 log=lambda s: print(s, file=sys.stderr), explicit=explicit, keep_lock=True)
+                 log=lambda s: print(s, file=sys.stderr), explicit=explicit, keep_lock=True,
+                 ray_address=args.address if cfg.run.engine == "ray" else None)
     try:  # the final render runs under the run's lock too
         if res.generations:
             print(f"best fitness {res.best_fitness:.6g} after {res.generations} generations -> {out}")
@@ -104,9 +104,9 @@ def run(args) -> int:
             return 128 + int(getattr(signal, res.interrupted, signal.SIGINT))  # 130 SIGINT, 143 SIGTERM
         rc = 0
         if not args.no_render:
-            from animata.cli.render import render_run
-            rc = render_run(out, pattern=0, force=True, progress=not args.no_progress, summary=False)
-        from animata.summary import summarize
+            from animata.cli.render import render_defaults
+            rc = render_defaults(out, force=True, progress=not args.no_progress)
+        from animata.cli.summary import summarize
         print(summarize(out, {} if args.no_render else None, progress=not args.no_progress), flush=True)  # {}: nothing rendered now
         return rc
     finally:

@@ -29,12 +29,12 @@ def add_parser(sub) -> None:
 def run(args) -> int:
     from animata import config
     from animata.analysis.sensitivity import probe
-    from animata.cli.analyze import _clean
+    from animata.analysis.report import json_ready
     from animata.cli.evolve import parse_set
     from animata.cli.sensitivity import _line
     from animata.errors import UserError
-    from animata.evaluate.episode import layout_for
-    from animata.run import world_for
+    from animata.control.controller import layout_for
+    from animata.world.load import load_world
     from animata.world import scenario as scenario_mod
     if not 1 <= args.genomes <= 1000:
         raise UserError(f"--genomes must be in [1, 1000], got {args.genomes}")
@@ -44,12 +44,12 @@ def run(args) -> int:
     overrides.setdefault("run", {}).update({"scenario": args.scenario, "seed": args.seed})
     cfg = config.build(args.preset, overrides=overrides,
                        scenario_defaults=scenario_mod.load(args.scenario).config)
-    world = world_for(cfg)
+    world = load_world(cfg)
     r = cfg.ga.init_range
     genomes = np.random.default_rng(cfg.run.seed).uniform(-r, r, size=(args.genomes, layout_for(world, cfg).n_genes))
     out = probe(world, cfg, genomes, int(round(args.seconds / world.dt)))
     if args.json:
-        print(json.dumps(_clean(out), indent=2))
+        print(json.dumps(json_ready(out), indent=2))
     else:
         print(f"{args.scenario}, preset {args.preset} {' '.join(args.set)}")
         print(_line(f"random ({args.genomes})", out))

@@ -4,8 +4,12 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
+from animata.render.run_products import default_products, render_run
+from animata.run.rundir import PRODUCTS as DEFAULTS
+
 DEFAULT_RESOLUTION = "1280x720"
-DEFAULTS = {"video": "best.mp4", "html": "viewer.html", "gltf": "best.glb", "plots": "plots"}
+# the video options of the command line, as video_options() takes them
+VIDEO_ARGS = ("resolution", "fps", "camera", "samples", "steps", "duration", "patterns", "shadows")
 
 
 def add_parser(sub) -> None:
@@ -55,76 +59,62 @@ def run(args) -> int:
 
     gl.setup()  # before anything below imports mujoco
     from animata.errors import UserError
+    from animata.run.rundir import RunDir
 
     run_dir = Path(args.dir)
     if not run_dir.is_dir():
         raise UserError(f"{run_dir} is not a run directory")
-    from animata.replay import load_run
-    cfg, _ = load_run(run_dir)  # not a run: refused before anything else
-    vopts, steps, patterns = video_options(args, cfg)
+    cfg, _ = RunDir(run_dir).load()  # not a run: refused before anything else
+    vopts, steps, patterns = video_options(cfg, run_dir, **{k: getattr(args, k) for k in VIDEO_ARGS})
     # absolute paths: render_products reads relative ones as relative to the run directory
-    paths = {k: (Path(getattr(args, k)).resolve() if getattr(args, k) is not None else run_dir.resolve() / v)
-             for k, v in DEFAULTS.items()}
+    paths = {k: (Path(getattr(args, k)).resolve() if getattr(args, k) is not None else p)
+             for k, p in default_products(run_dir).items()}
     if args.no_video:
         paths["video"] = None
-    wanted = {k: p for k, p in paths.items() if p is not None}
-    for k, p in wanted.items():
-        _check_writable(p if k == "plots" else p.parent, p)
+    _check_products(paths)
     frames_dir = Path(args.frames).resolve() if getattr(args, "frames", None) is not None else None
     if frames_dir is not None:
         _check_writable(frames_dir, frames_dir)
         if frames_dir.is_dir() and any(frames_dir.iterdir()) and not args.force:
             raise UserError(f"refusing to overwrite {frames_dir} (use --force)")
         vopts["frames_dir"] = frames_dir
-    from animata.render import integrity
-    from animata.render.video import video_frames
-    history = run_dir / "history.csv"
-    plot_names = ["joint_angles", "cpg", "trajectory", "footfall"] + (["fitness"] if history.is_file() else [])
-    n_pat = len(patterns) if patterns else 1
-    frames = n_pat * video_frames((steps or cfg.episode.steps) + 1, cfg.episode.control_hz, vopts.get("fps"))
-    if patterns or steps is not None or vopts.get("fps") is not None:
-        # a video made with other options has another frame count: any complete MP4 counts as
-        # complete (kept, or replaced only with --force), never silently overwritten
-        frames = None
-    done = {k for k, p in wanted.items()
-            if integrity.complete(k, p, video_frames=frames, plot_names=plot_names)}
-    if not args.force and done:
-        if done == set(wanted):
-            raise UserError(f"refusing to overwrite {', '.join(str(wanted[k]) for k in wanted)} (use --force)")
-        # an interrupted render: what is complete is kept, the rest (missing or incomplete) is made
-        for k in done:
-            print(f"{k:>6}: kept {wanted[k]} (complete; --force to redo it)")
-            paths[k] = None
-    from animata import rundir_lock
-    from animata.render.products import render_products
-    from animata.replay import replay_run
+    return _render(run_dir, paths, args.pattern, steps, patterns, vopts, args.force, not args.quiet,
+                   bool(getattr(args, "skin", False)), summary=True)
 
+
+def render_defaults(run_dir: Path, force: bool = False, progress: bool = True) -> int:
+    """What `animata evolve` does at its end: the default products of `animata render DIR`,
+    its closing summary left to the caller."""
+    from animata.run.rundir import RunDir
+    cfg, _ = RunDir(run_dir).load()
+    vopts, _, _ = video_options(cfg)
+    paths = default_products(run_dir)
+    _check_products(paths)
+    return _render(Path(run_dir), paths, 0, None, None, vopts, force, progress, False,
+                   summary=False)
+
+
+def _render(run_dir: Path, paths: dict, pattern: int, steps, patterns, vopts: dict, force: bool, progress: bool,
+            skin: bool, summary: bool) -> int:
+    """Render, then print the summary (or the failures)."""
     from animata.progress import mode
-    live = mode(not args.quiet) == "bar"  # a video bar and a line per product, on a terminal only
-    lock = rundir_lock.acquire(run_dir)
-    try:
-        model, traj = replay_run(run_dir, args.pattern, steps)
-        trajs = None
-        if patterns and paths["video"] is not None or patterns and frames_dir is not None:
-            trajs = [traj if k == args.pattern else replay_run(run_dir, k, steps)[1] for k in patterns]
-        if traj.meta.get("unstable"):
-            import sys
-            print(f"animata: warning: the replay of {run_dir} is unstable (MuJoCo warned, or the genome is not "
-                  "finite): the products show a diverged, reset simulation", file=sys.stderr, flush=True)
-        res = render_products(model, traj, run_dir, video=paths["video"], html=paths["html"], gltf=paths["gltf"],
-                              plots=paths["plots"], history_csv=history if history.is_file() else None,
-                              progress=live, video_options=vopts, video_trajs=trajs,
-                              skin=bool(getattr(args, "skin", False)))
-    finally:
-        rundir_lock.release(lock)
+    live = mode(progress) == "bar"  # a video bar and a line per product, on a terminal only
+    res = render_run(run_dir, paths, pattern, steps=steps, patterns=patterns, video_options=vopts, force=force,
+                     progress=live, skin=skin)
     failed = [k for k, v in res.items() if isinstance(v, str) and v.startswith("error:")]
-    if getattr(args, "summary", True):
-        from animata.summary import summarize
-        print(summarize(run_dir, res, progress=not args.quiet), flush=True)
+    if summary:
+        from animata.cli.summary import summarize
+        print(summarize(run_dir, res, progress=progress), flush=True)
     else:  # the caller prints the summary; failures are said here
         for k in failed:
             print(f"{k:>6}: {res[k]}")
     return 1 if failed else 0
+
+
+def _check_products(paths: dict) -> None:
+    for k, p in paths.items():
+        if p is not None:
+            _check_writable(p if k == "plots" else p.parent, p)
 
 
 def _parse_number(name: str, text, kind=float):
@@ -138,16 +128,18 @@ def _parse_number(name: str, text, kind=float):
     return v
 
 
-def video_options(args, cfg) -> tuple[dict, int | None, list[int] | None]:
+def video_options(cfg, run_dir: Path | None = None, *, resolution=None, fps=None, camera="follow", samples="4",
+                  steps=None, duration=None, patterns=None, shadows=None) -> tuple[dict, int | None, list[int] | None]:
     """(render_video options, replay steps or None, patterns of the stitched video or None) from the
-    command line; UserError (one line) for anything out of range, before anything is written."""
+    command line's values (text as typed; the defaults when not given); UserError (one line) for
+    anything out of range, before anything is written."""
     import re
 
     from animata.config import MAX_COUNT
     from animata.errors import UserError
     from animata.render.video import CAMERAS
     import os
-    res = getattr(args, "resolution", None) or os.environ.get("ANIMATA_RESOLUTION") or DEFAULT_RESOLUTION
+    res = resolution or os.environ.get("ANIMATA_RESOLUTION") or DEFAULT_RESOLUTION
     m = re.fullmatch(r"\s*(\d+)\s*[xX]\s*(\d+)\s*", str(res))
     if not m:
         raise UserError(f"--resolution must be WIDTHxHEIGHT in pixels (e.g. 1280x720), got {res!r}")
@@ -156,24 +148,22 @@ def video_options(args, cfg) -> tuple[dict, int | None, list[int] | None]:
         raise UserError(f"--resolution must be between 16x16 and 7680x4320, got {w}x{h}")
     if w % 2 or h % 2:
         raise UserError(f"--resolution must be even in both directions (H.264 yuv420p), got {w}x{h}")
-    fps = getattr(args, "fps", None)
     if fps is not None:
         fps = _parse_number("--fps", fps)
         if not 0 < fps <= 240:
             raise UserError(f"--fps must be in (0, 240], got {fps:g}")
-    camera = getattr(args, "camera", "follow") or "follow"
+    camera = camera or "follow"
     if camera not in CAMERAS:
         raise UserError(f"--camera must be one of {', '.join(CAMERAS)}, got {camera!r}")
-    samples = _parse_number("--samples", getattr(args, "samples", "4"), int)
+    samples = _parse_number("--samples", samples, int)
     if not 0 <= samples <= 16:
         raise UserError(f"--samples must be in [0, 16], got {samples}")
-    steps = None
-    if getattr(args, "steps", None) is not None and getattr(args, "duration", None) is not None:
+    if steps is not None and duration is not None:
         raise UserError("give --steps or --duration, not both")
-    if getattr(args, "steps", None) is not None:
-        steps = _parse_number("--steps", args.steps, int)
-    elif getattr(args, "duration", None) is not None:
-        dur = _parse_number("--duration", args.duration)
+    if steps is not None:
+        steps = _parse_number("--steps", steps, int)
+    elif duration is not None:
+        dur = _parse_number("--duration", duration)
         if dur <= 0:
             raise UserError(f"--duration must be > 0 seconds, got {dur:g}")
         steps = int(round(dur * cfg.episode.control_hz))
@@ -181,11 +171,10 @@ def video_options(args, cfg) -> tuple[dict, int | None, list[int] | None]:
             raise UserError(f"--duration {dur:g} s is under 10 control steps at {cfg.episode.control_hz:g} Hz")
     if steps is not None and not 10 <= steps <= MAX_COUNT:
         raise UserError(f"--steps must be in [10, {MAX_COUNT}], got {steps}")
-    patterns = None
-    spec = getattr(args, "patterns", None)
+    spec, patterns = patterns, None
     if spec is not None:
-        from animata.run import scenario_for
-        n = len(scenario_for(cfg, Path(args.dir)).patterns)  # the run's own scenario (a copied file too)
+        from animata.run.rundir import RunDir
+        n = len(RunDir(run_dir).scenario(cfg).patterns)  # the run's own scenario (a copied file too)
         if str(spec).strip().lower() == "all":
             patterns = list(range(n))
         else:
@@ -197,31 +186,19 @@ def video_options(args, cfg) -> tuple[dict, int | None, list[int] | None]:
             if bad or not patterns:
                 raise UserError(f"--patterns: scenario {cfg.run.scenario} has patterns 0..{n - 1}, got {spec!r}")
     return ({"width": w, "height": h, "fps": fps, "camera": camera, "samples": samples,
-             "shadows": getattr(args, "shadows", None)}, steps, patterns)
+             "shadows": shadows}, steps, patterns)
 
 
 def _check_writable(folder: Path, target: Path) -> None:
     """A product's folder must exist or be creatable, and take a new file (UserError, one line)."""
     from animata.errors import UserError
-    from animata.run import _nearest_existing, _probe_writable
+    from animata.storage import nearest_existing, probe_writable
     if target.exists() and target.is_dir() != (target == folder):
         raise UserError(f"cannot write {target}: it exists and is {'a directory' if target.is_dir() else 'a file'}")
-    near = _nearest_existing(folder)
+    near = nearest_existing(folder)
     if not near.is_dir():
         raise UserError(f"cannot write {target}: {near} is not a directory")
     try:
-        _probe_writable(near)
+        probe_writable(near)
     except OSError as e:
         raise UserError(f"cannot write {target}: {near} is not writable ({e.strerror})") from None
-
-
-def render_run(run_dir: Path, pattern: int = 0, force: bool = False, progress: bool = True,
-               summary: bool = True) -> int:
-    """What `animata evolve` calls at the end: the default products of `animata render DIR`."""
-    import argparse
-    args = argparse.Namespace(dir=Path(run_dir), pattern=pattern, video=None, html=None, gltf=None, plots=None,
-                              no_video=False, force=force, quiet=not progress, resolution=None, fps=None,
-                              camera="follow", steps=None, duration=None, patterns=None, samples="4",
-                              shadows=None, frames=None, skin=False,
-                              summary=summary)
-    return run(args)

@@ -22,8 +22,13 @@ layer: its row is (hidden outputs, then S_L of each sensor, then the bias).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from animata.config import Config
+    from animata.world.builder import World
 
 
 @dataclass(frozen=True)
@@ -106,3 +111,10 @@ class Layout:
         start = self.n_ann_genes - r * c
         s = start + c * np.arange(r)
         return np.stack([s, s + c], axis=1)
+
+
+def layout_for(world: "World", cfg: "Config") -> Layout:
+    """The controller layout of cfg for the world's creature (its sensors and DOFs)."""
+    skip = world.n_sensors if cfg.ann.light_skip and cfg.ann.hidden else 0
+    return Layout(world.n_sensors, world.n_dof, cfg.ann.hidden, cfg.cpg.motor_synapses, cfg.cpg.posture > 0,
+                  cfg.cpg.phase_synapses, skip)

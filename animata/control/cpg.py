@@ -47,6 +47,12 @@ def inhibition_matrix(n: int, k: int, a: float) -> np.ndarray:
     return A
 
 
+def start_state(n: int) -> np.ndarray:
+    """The CPG's x at the start of every episode: a fixed asymmetric start (0.1 on the even
+    neurons) breaks the symmetry between the two antagonist groups."""
+    return np.where(np.arange(n) % 2 == 0, 0.1, 0.0)
+
+
 class CPG:
     """State x, z of shape (rows, n); stepped with explicit Euler substeps."""
 

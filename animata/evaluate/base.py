@@ -20,10 +20,11 @@ class Evaluator(Protocol):
     def close(self) -> None: ...
 
 
-def make_evaluator(world_factory, cfg, n_individuals: int) -> "Evaluator":
-    """The back end named by cfg.run.engine."""
+def make_evaluator(world, cfg, n_individuals: int, ray_address: str | None = None) -> "Evaluator":
+    """The back end named by cfg.run.engine, for the run's world (ray_address: the Ray cluster
+    to join, None for a Ray of its own on this machine)."""
     if cfg.run.engine == "ray":
         from animata.evaluate.ray_engine import RayEvaluator
-        return RayEvaluator(world_factory, cfg, n_individuals)
+        return RayEvaluator(world, cfg, n_individuals, address=ray_address)
     from animata.evaluate.local import LocalEvaluator
-    return LocalEvaluator(world_factory(), cfg, n_individuals)
+    return LocalEvaluator(world, cfg, n_individuals)

@@ -9,8 +9,8 @@ A step is one control period (1/60 s) of one creature simulation (one individual
   replay reproduces the closed loop's final state bit for bit (`raw_replays_closed_loop`).
 - closed loop: animata's evaluator (sensors, ANN, CPG, fluid forces, fitness in the loop).
 - naive: the way most users would write it: one individual and pattern at a time, a Python loop
-  calling `mujoco.mj_step` and a numpy controller every step, one process per physics thread
-  (multiprocessing). Run on a subset of the simulations (a rate does not need all of them).
+  calling `mujoco.mj_step` and the controller (animata.control.policy, one row) every step, one
+  process per physics thread (multiprocessing). Run on a subset of the simulations (a rate does not need all of them).
 
 Repetitions are interleaved (raw, closed, ... raw, closed, ...) and the best of each is kept: on a
 shared machine the best is the figure least disturbed by other jobs. Next to each wall-clock rate
@@ -32,16 +32,15 @@ from mujoco import batch as mjbatch
 
 from animata import config as config_mod
 from animata.config import Config
+from animata.control.controller import layout_for
+from animata.control.policy import Policy, readings
+from animata.world.fluids import apply_forces, fluids
+from animata.world.load import load_world
 
 PAPER_STEPS_PER_GENERATION = 200 * 4 * 3000  # Tables 4-5: population x patterns x steps
 
 _ORDER = ["raw_steps_per_s", "closed_loop_steps_per_s", "ratio_closed_to_raw", "naive_steps_per_s",
           "speedup_vs_naive", "thread_scaling", "paper_generation_s"]
-
-
-def _world(cfg: Config):
-    from animata.run import world_for
-    return world_for(cfg)
 
 
 def bench_config(scenario: str = "ground", population: int = 50, steps: int = 200, seed: int = 0) -> Config:
@@ -53,7 +52,6 @@ def bench_config(scenario: str = "ground", population: int = 50, steps: int = 20
 
 def genomes_for(cfg: Config, world, seed: int) -> np.ndarray:
     """A first generation: genes ~ U[-init_range, init_range], as the GA starts."""
-    from animata.evaluate.episode import layout_for
     n = layout_for(world, cfg).n_genes
     r = cfg.ga.init_range
     return np.random.default_rng(seed).uniform(-r, r, (cfg.ga.population, n))
@@ -123,74 +121,42 @@ _NAIVE: dict = {}
 
 
 def _naive_init(cfg_dict: dict) -> None:
-    from animata.evaluate.episode import layout_for
     cfg = config_mod.from_dict(cfg_dict, "bench")
-    w = _world(cfg)
-    _NAIVE.update(cfg=cfg, world=w, layout=layout_for(w, cfg), data=mujoco.MjData(w.model))
-    sc = w.scenario
-    bodies = w.creature_bodies.ravel().tolist()
-    _NAIVE["water"] = _NAIVE["air"] = None
-    if sc.has_water:
-        from animata.world.water import Water
-        _NAIVE["water"] = Water(w.model, sc.water_surface, bodies=bodies)
-    elif sc.air_density > 0:
-        from animata.world.air import Air
-        _NAIVE["air"] = Air(w.model, bodies, density=sc.air_density)
+    w = load_world(cfg)
+    water, air = fluids(w)
+    _NAIVE.update(cfg=cfg, world=w, data=mujoco.MjData(w.model), water=water, air=air,
+                  policy=Policy(w, cfg, 1))  # one creature, one simulation: one controller row
 
 
 def _naive_episode(task) -> tuple[float, float]:
     """One individual in one pattern, written the plain way: (its fitness term V * L, CPU seconds)."""
-    from animata import sensors
-    from animata.control import ann
-    from animata.control.cpg import CPG
     genome, pattern, steps = task
     cpu0 = time.process_time()
-    cfg, w, lay, d = _NAIVE["cfg"], _NAIVE["world"], _NAIVE["layout"], _NAIVE["data"]
+    cfg, w, d, policy = _NAIVE["cfg"], _NAIVE["world"], _NAIVE["data"], _NAIVE["policy"]
     water, air = _NAIVE["water"], _NAIVE["air"]
-    m, c = w.model, cfg.cpg
+    m = w.model
     mujoco.mj_resetData(m, d)
     d.qpos[:] = w.initial_qpos(pattern)
     mujoco.mj_forward(m, d)
-    g1 = genome[None]
-    weights = [lw[0] for lw in lay.unpack(g1)]
-    motor = lay.motor_weights(g1)[0]
-    cpg = CPG(w.n_creatures, w.n_dof, c.a, c.tr, c.ta, c.inhibitors, w.dt, c.dt_substeps, c.output_scale)
-    cpg.reset(np.where(np.arange(w.n_dof) % 2 == 0, 0.1, 0.0)[None])
-    lights = w.lights(pattern)
+    weights, motor = policy.controllers(genome[None], np.zeros(1, dtype=np.int64))
+    policy.reset()
+    lights = w.lights(pattern)[None]  # (1, n_lights, 5): one row of lights for all sensors
     sites, act = w.sensor_sites[0], w.actuators[0]
     V = L = 0.0
     xfrc = np.zeros((1, m.nbody, 6))
     for _ in range(steps):
         pos = d.site_xpos[sites]
-        mat = d.site_xmat[sites]
-        axis, up = mat[:, [0, 3, 6]], mat[:, [2, 5, 8]]
-        s_l = sensors.light_strength(pos, axis, lights[None])
-        s_i = sensors.inclination(up)
-        s_p = (sensors.pressure_signal(water.pressure(pos), cfg.sensors.pressure_threshold)
-               if water is not None else np.zeros_like(s_l))
+        reading, axis = readings(pos, d.site_xmat[sites], lights, water, cfg.sensors.pressure_threshold)
         angle, omega = d.qpos[w.dof_qpos[0]], d.qvel[w.dof_qvel[0]]
-        cos_a, om = sensors.joint_inputs(angle, omega, cfg.sensors.omega_max)
-        if cfg.ann.inputs == "centred":  # inputs relative to the upright rest pose
-            s_i, cos_a = s_i - 1.0, cos_a - 1.0
-        v = np.concatenate([np.stack([cfg.ann.light_gain * s_l, s_i, s_p], axis=-1).ravel(), cos_a, om])
-        for i, W in enumerate(weights):  # eq. (4)-(5), one neuron layer at a time
-            if lay.skip and i == len(weights) - 1:  # ann.light_skip: S_L reaches the outputs too
-                v = np.concatenate([v, cfg.ann.light_gain * s_l])
-            v = ann.sigmoid(W[:, :-1] @ v + W[:, -1], cfg.ann.temperature)
-        g, b, o = lay.cpg_parameters(v[None], c)
-        torque = (cpg.step(g, b, offset=o, mix=motor[None])[0] if lay.phase
-                  else cpg.step(g, b, offset=o)[0] * motor)
-        d.ctrl[act] = torque
-        if water is not None:
-            d.xfrc_applied[:] = water.forces(d.geom_xpos[None], d.geom_xmat[None], d.xpos[None],
-                                             d.cvel[None], d.subtree_com[None], xipos=d.xipos[None])[0]
-        elif air is not None:
-            air.forces(d.xipos[None], d.cvel[None], d.subtree_com[None], xfrc)
+        d.ctrl[act] = policy.act(weights, motor, reading[None], angle[None], omega[None])[0]
+        if water is not None or air is not None:
+            apply_forces(water, air, xfrc, d.geom_xpos[None], d.geom_xmat[None], d.xpos[None], d.cvel[None],
+                         d.subtree_com[None], d.xipos[None])
             d.xfrc_applied[:] = xfrc[0]
         for _ in range(w.substeps):
             mujoco.mj_step(m, d)
         V += float(np.einsum("kd,kd->", (d.site_xpos[sites] - pos) / w.dt, axis))
-        L += float(s_l.sum())
+        L += float(reading[..., 0].sum())
     return V * L, time.process_time() - cpu0
 
 
@@ -220,7 +186,7 @@ def run_bench(scenario: str = "ground", population: int = 50, steps: int = 200,
     threads = sorted(set(threads or [1, os.cpu_count() or 1]))
     main = max(threads)
     cfg = bench_config(scenario, population, steps, seed)
-    w = _world(cfg)
+    w = load_world(cfg)
     patterns = list(range(len(w.scenario.patterns)))
     genomes = genomes_for(cfg, w, seed)
     nsim = population * len(patterns)

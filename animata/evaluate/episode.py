@@ -17,13 +17,11 @@ import mujoco
 import numpy as np
 from mujoco import batch as mjbatch
 
-from animata.config import Config
-from animata.control import ann
-from animata.control.controller import Layout
-from animata.control.cpg import CPG
 from animata import fitness as fitness_mod
-from animata import sensors
+from animata.config import Config
+from animata.control.policy import Policy, readings
 from animata.world.builder import World
+from animata.world.fluids import apply_forces, fluids
 
 # Any MuJoCo warning in a simulation (bad qpos/qvel/qacc with its automatic reset, bad ctrl,
 # contact or constraint buffers full) makes it unstable. Batch.warning is (nsim, mjNWARNING, 2)
@@ -82,12 +80,6 @@ def limit_blas_threads(n: int = 1) -> bool:
     return done
 
 
-def layout_for(world: World, cfg: Config) -> Layout:
-    skip = world.n_sensors if cfg.ann.light_skip and cfg.ann.hidden else 0
-    return Layout(world.n_sensors, world.n_dof, cfg.ann.hidden, cfg.cpg.motor_synapses, cfg.cpg.posture > 0,
-                  cfg.cpg.phase_synapses, skip)
-
-
 @dataclass
 class EpisodeResult:
     fitness: np.ndarray  # (n_individuals,) eq. (13)
@@ -102,7 +94,6 @@ class Simulator:
     def __init__(self, world: World, cfg: Config, nsim: int, nthread: int = 0, persistent: bool = False,
                  overlap: bool | None = None):
         self.world, self.cfg, self.nsim = world, cfg, nsim
-        self.layout = layout_for(world, cfg)
         limit_blas_threads(1)
         # persistent=True keeps a whole MjData per simulation (contacts readable): replay only.
         self.batch = mjbatch.Batch(world.model, nsim, nthread, persistent=persistent)
@@ -116,14 +107,7 @@ class Simulator:
         self.site_xpos, self.site_xmat = b.bind("site_xpos"), b.bind("site_xmat")
         self.xpos = b.bind("xpos")
         # Fluids: our own water (with a surface) or our own air drag, both through xfrc_applied.
-        self.water = self.air = None
-        bodies = world.creature_bodies.ravel().tolist()
-        if world.scenario.has_water:
-            from animata.world.water import Water
-            self.water = Water(world.model, world.scenario.water_surface, bodies=bodies)
-        elif world.scenario.air_density > 0:
-            from animata.world.air import Air
-            self.air = Air(world.model, bodies, density=world.scenario.air_density)
+        self.water, self.air = fluids(world)
         if self.water is not None or self.air is not None:
             self.xfrc = b.bind("xfrc_applied")
             self.geom_xpos, self.geom_xmat = b.bind("geom_xpos"), b.bind("geom_xmat")
@@ -133,15 +117,13 @@ class Simulator:
         n = world.n_creatures
         self._other_roots = np.array([[world.root_body[j] for j in range(n) if j != k] for k in range(n)],
                                      dtype=np.int64).reshape(n, max(n - 1, 0))
-        self.input_gain = np.array([cfg.ann.light_gain, 1.0, 1.0])  # per reading: S_L, S_I, S_P
-        # ann.inputs = centred: each input minus its upright-rest value (S_I = 1, cos(theta_A) = 1)
-        self.centred = cfg.ann.inputs == "centred"
-        self.input_rest = np.array([0.0, 1.0, 0.0])
-        c = cfg.cpg
-        self.cpg = CPG(self.rows, world.n_dof, c.a, c.tr, c.ta, c.inhibitors, world.dt, c.dt_substeps,
-                       c.output_scale)
-        # A fixed asymmetric start breaks the symmetry between the two antagonist groups.
-        self.cpg_x0 = np.where(np.arange(world.n_dof) % 2 == 0, 0.1, 0.0)
+        self.policy = Policy(world, cfg, self.rows)
+        self.layout, self.cpg = self.policy.layout, self.policy.cpg
+
+    @property
+    def last_outputs(self) -> np.ndarray | None:
+        """The ANN outputs of the last act() (its part's rows)."""
+        return self.policy.last_outputs
 
     # -- pieces of one control period, each over the rows of a part (default: all) -------------
     def _part(self, part: Part | None) -> Part:
@@ -170,41 +152,21 @@ class Simulator:
         w, p = self.world, self._part(part)
         pos = self.site_xpos[p.sims][:, w.sensor_sites]  # (n, ncre, nsens, 3)
         mat = self.site_xmat[p.sims][:, w.sensor_sites]  # (n, ncre, nsens, 9), row-major
-        axis = mat[..., [0, 3, 6]]  # site x axis in world coordinates
-        up = mat[..., [2, 5, 8]]
         lights = self._lights(static_lights, p)[:, :, None]  # (n, ncre, 1, nl, 5)
-        s_l = sensors.light_strength(pos, axis, lights)
-        s_i = sensors.inclination(up)
-        if self.water is not None:
-            s_p = sensors.pressure_signal(self.water.pressure(pos), self.cfg.sensors.pressure_threshold)
-        else:
-            s_p = np.zeros_like(s_l)
-        reading = np.stack([s_l, s_i, s_p], axis=-1)  # (nsim, ncre, nsens, 3)
-        return reading, pos, axis
+        reading, axis = readings(pos, mat, lights, self.water, self.cfg.sensors.pressure_threshold)
+        return reading, pos, axis  # reading (n, ncre, nsens, 3)
 
     def act(self, weights: list[np.ndarray], reading: np.ndarray, part: Part | None = None,
             motor: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         """ANN (eq. 4-5) -> CPG parameters -> CPG (eq. 6-8) -> normalised torques (rows, ndof).
 
         weights, reading (and motor) hold the part's rows only."""
-        w, c, p = self.world, self.cfg.cpg, self._part(part)
+        w, p = self.world, self._part(part)
         rows = p.n * w.n_creatures
         angle = self.qpos[p.sims][:, w.dof_qpos].reshape(rows, -1)
         omega = self.qvel[p.sims][:, w.dof_qvel].reshape(rows, -1)
-        cos_a, om = sensors.joint_inputs(angle, omega, self.cfg.sensors.omega_max)
-        sensed = reading * self.input_gain  # S_L x ann.light_gain (x 1.0 is exact: the paper's inputs)
-        if self.centred:
-            sensed = sensed - self.input_rest
-            cos_a = cos_a - 1.0
-        inputs = np.concatenate([sensed.reshape(rows, -1), cos_a, om], axis=1)
-        skip = sensed[..., 0].reshape(rows, -1) if self.layout.skip else None
-        out = ann.forward(weights, inputs, self.cfg.ann.temperature, skip)
-        self.last_outputs = out
-        g, b, o = self.layout.cpg_parameters(out, c)
         motor = self.motor[p.rows] if motor is None else motor
-        if self.layout.phase:
-            return self.cpg.step(g, b, p.rows, o, mix=motor), angle
-        return self.cpg.step(g, b, p.rows, o) * motor, angle
+        return self.policy.act(weights, motor, reading, angle, omega, p.rows), angle
 
     # -- an episode ---------------------------------------------------------------------------
     def run(self, genomes: np.ndarray, patterns: list[int], steps: int, recorder=None,
@@ -227,9 +189,8 @@ class Simulator:
         static = np.tile(static, (n_ind, 1, 1))
         # Weights per row: row r = (sim s = i * n_pat + p, creature k) uses individual i.
         row_ind = np.repeat(np.arange(n_ind), n_pat * n_cre)
-        weights = [lw[row_ind] for lw in self.layout.unpack(genomes)]
-        self.motor = self.layout.motor_weights(genomes)[row_ind]
-        self.cpg.reset(np.broadcast_to(self.cpg_x0, self.cpg.x.shape))
+        weights, self.motor = self.policy.controllers(genomes, row_ind)
+        self.policy.reset()
         V = np.zeros((self.nsim, n_cre))
         L = np.zeros((self.nsim, n_cre))
         unstable = np.zeros(self.nsim, dtype=bool)
@@ -247,11 +208,9 @@ class Simulator:
             torque, angle = self.act(wts, reading, p, mot)
             sl = p.sims
             self.ctrl[sl][:, act_idx] = torque.reshape(p.n, n_cre, -1)
-            if self.water is not None:
-                self.xfrc[sl] = self.water.forces(self.geom_xpos[sl], self.geom_xmat[sl], self.xpos[sl],
-                                                  self.cvel[sl], self.subtree_com[sl], xipos=self.xipos[sl])
-            elif self.air is not None:
-                self.air.forces(self.xipos[sl], self.cvel[sl], self.subtree_com[sl], self.xfrc[sl])
+            if self.water is not None or self.air is not None:
+                apply_forces(self.water, self.air, self.xfrc[sl], self.geom_xpos[sl], self.geom_xmat[sl],
+                             self.xpos[sl], self.cvel[sl], self.subtree_com[sl], self.xipos[sl])
             if recorder is not None:
                 recorder.record(self, t, reading, angle)
             return reading, pos0, axis0

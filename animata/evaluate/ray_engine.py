@@ -9,8 +9,8 @@ does not depend on which slice or machine ran it: same seed -> the same history 
 engine, bit for bit (tests/test_ray_engine.py). A worker that dies mid-generation costs a retry
 of its slice on a fresh actor, not the run.
 
-Cluster: `--address ADDR` (env ANIMATA_RAY_ADDRESS) connects to a running cluster; without it a
-local Ray is started on this machine's cores. Actor size: ANIMATA_RAY_CPUS_PER_ACTOR CPUs and
+Cluster: `address` (the command line's `--address ADDR`) connects to a running cluster; without
+it a local Ray is started on this machine's cores. Actor size: ANIMATA_RAY_CPUS_PER_ACTOR CPUs and
 physics threads per actor (default 2: one MuJoCo half steps while Python runs the other's
 controller, docs/scaling.md); run.workers > 0 sets it too.
 """
@@ -20,7 +20,6 @@ import dataclasses
 import hashlib
 import os
 import sys
-import time
 import typing
 
 import numpy as np
@@ -28,6 +27,8 @@ import numpy as np
 from animata.config import Config
 from animata.errors import UserError
 from animata.evaluate.episode import EpisodeResult
+from animata.world.builder import World
+from animata.world.load import is_scenario_file
 
 INSTALL_HINT = "the Ray engine needs Ray: pip install 'animata[ray]'"
 MAX_RETRIES = 3
@@ -42,10 +43,6 @@ def _import_ray():
 
 
 # -- the world as plain data ------------------------------------------------------------------
-def _is_scenario_file(name: str) -> bool:
-    return name.endswith(".toml") or "/" in name
-
-
 def _rebuild(cls, data):
     """A dataclass instance from dataclasses.asdict() output (nested dataclasses, tuples, lists)."""
     hints = typing.get_type_hints(cls)
@@ -81,7 +78,7 @@ def world_spec(world, cfg: Config) -> dict:
     spec = {"config": cfg.to_dict(), "creature_xml": world.creature.xml if cfg.run.creature else None,
             "creature_name": os.path.basename(world.creature.path or "creature.xml") if cfg.run.creature else None,
             "scenario": None, "fingerprint": fingerprint(world)}
-    if _is_scenario_file(cfg.run.scenario):
+    if is_scenario_file(cfg.run.scenario):
         spec["scenario"] = dataclasses.asdict(world.scenario)
     return spec
 
@@ -151,9 +148,9 @@ def _slices(n: int, parts: int) -> list[slice]:
 class RayEvaluator:
     """Evaluator protocol (animata.evaluate.base) on Ray actors."""
 
-    def __init__(self, world_factory, cfg: Config, n_individuals: int, n_actors: int | None = None,
-                 cpus_per_actor: int | None = None):
-        if not os.environ.get("ANIMATA_RAY_ADDRESS") and "ray" not in sys.modules:
+    def __init__(self, world: World, cfg: Config, n_individuals: int, address: str | None = None,
+                 n_actors: int | None = None, cpus_per_actor: int | None = None):
+        if not address and "ray" not in sys.modules:
             # A Ray of our own on this machine: keep it on the loopback interface (Ray otherwise
             # binds its ports to the machine's outward address). Read by Ray at import time.
             os.environ.setdefault("RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER", "0")
@@ -162,7 +159,6 @@ class RayEvaluator:
         self.cfg, self.n = cfg, n_individuals
         self._owns = False
         if not ray.is_initialized():
-            address = os.environ.get("ANIMATA_RAY_ADDRESS") or None
             try:
                 if address:
                     ray.init(address=address, log_to_driver=False)
@@ -171,7 +167,6 @@ class RayEvaluator:
             except ConnectionError as e:
                 raise UserError(f"cannot connect to the Ray cluster at {address}: {e}") from None
             self._owns = True
-        world = world_factory()
         self.spec = world_spec(world, cfg)
         self.n_patterns = len(world.scenario.patterns)
         cpus = int(ray.cluster_resources().get("CPU", 1))
@@ -242,26 +237,3 @@ class RayEvaluator:
         if self._owns and ray.is_initialized():
             ray.shutdown()
             self._owns = False
-
-
-def ray_available() -> bool:
-    try:
-        import ray  # noqa: F401
-    except ImportError:
-        return False
-    return True
-
-
-def wait_for_cluster(address: str, timeout: float = 60.0) -> None:
-    """Block until a Ray cluster answers at address (used by tests and scripts)."""
-    ray = _import_ray()
-    t0 = time.monotonic()
-    while True:
-        try:
-            ray.init(address=address, log_to_driver=False)
-            ray.shutdown()
-            return
-        except ConnectionError:
-            if time.monotonic() - t0 > timeout:
-                raise
-            time.sleep(0.5)

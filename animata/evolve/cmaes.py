@@ -26,34 +26,17 @@ import math
 import cma
 import numpy as np
 from cma.boundary_handler import BoundTransform
-from cma.utilities import utils as cma_utils
 
+from animata.config import Config
 from animata.errors import UserError
+from animata.evolve import pycma_state
+from animata.evolve.pycma_state import scalar
 
 STATE_FORMAT = "animata.cmaes/1"
 DIAGONAL_ABOVE = 200  # automatic separable CMA for more genes than this
 
-# pycma objects whose plain-data attributes make up the resumable state (path from the ES).
-_CAPTURED_OBJECTS = ("es", "es.sm", "es.adapt_sigma", "es.sigma_vec", "es.fit", "es.best",
-                     "es.sp.weights")  # recombination weights: re-finalized in the first tell
-_ITEMS = "__items__"  # the elements of a captured list subclass (the weights)
-# attributes that are configuration, caches, logging or wall-clock time, rebuilt by the constructor
-# (``ary`` and ``pop_sorted``, population-sized, are rewritten by ask()/tell() before being read)
-_SKIPPED_ATTRS = {"es": {"inputargs", "inopts", "opts", "x0", "_tell2_args", "ary", "pop_sorted"}}
-_PREFIX = "pycma."
-
-
 def _gen_from_seed(seed: int) -> np.random.Generator:
     return np.random.Generator(np.random.PCG64(seed))
-
-
-def _scalar(v):
-    """A JSON/npz round-tripped scalar (0-d array, numpy scalar, or python) as python."""
-    if isinstance(v, np.ndarray):
-        return v.item()
-    if isinstance(v, np.generic):
-        return v.item()
-    return v
 
 
 class CMAES:
@@ -97,6 +80,20 @@ class CMAES:
         self._rng = _gen_from_seed(seed)
         self._bound = BoundTransform([lo, hi])
         self._es = self._new_es()
+
+    @classmethod
+    def from_config(cls, cfg: Config, n_genes: int, neuron_slices: np.ndarray) -> "CMAES":
+        """The run's CMA-ES (the registry's constructor shape; the neuron slices are the GA's)."""
+        diag = {"auto": None, "true": True, "false": False}[cfg.cmaes.diagonal]
+        return cls(n_genes, cfg.ga.population, cfg.run.seed, sigma0=cfg.cmaes.sigma0, diagonal=diag)
+
+    @staticmethod
+    def memory_bytes(n_genes: int, cfg: Config) -> int:
+        """What it keeps beyond the population: the full covariance, its eigenvectors and a
+        temporary (none for separable CMA, whose matrices are diagonal)."""
+        if cfg.cmaes.diagonal == "false" or (cfg.cmaes.diagonal == "auto" and n_genes <= DIAGONAL_ABOVE):
+            return 3 * n_genes ** 2 * 8
+        return 0
 
     # -- construction -------------------------------------------------------------------
     def _randn(self, *shape):
@@ -197,43 +194,43 @@ class CMAES:
         st["rng_has_uint32"] = int(bg["has_uint32"])
         st["rng_uinteger"] = int(bg["uinteger"])
         manifest: dict[str, str] = {}
-        for key, value in _extract(self._es, manifest).items():
+        for key, value in pycma_state.extract(self._es, manifest).items():
             st[key] = value
         st["pycma_manifest"] = json.dumps(manifest, sort_keys=True)
         return st
 
     @classmethod
-    def from_state(cls, state: dict, config=None) -> "CMAES":
+    def from_state(cls, state: dict, cfg: Config | None = None) -> "CMAES":
         """Rebuild from state(); values may be numpy arrays/0-d arrays (npz) or lists (JSON).
-        ``config`` is accepted for the Optimizer protocol; everything comes from the state."""
+        ``cfg`` is accepted for the Optimizer protocol; everything comes from the state."""
         try:
-            fmt = str(_scalar(state["format"]))
+            fmt = str(scalar(state["format"]))
             if fmt != STATE_FORMAT:
                 raise UserError(f"cmaes: checkpoint format {fmt!r}, expected {STATE_FORMAT!r}")
-            version = str(_scalar(state["cma_version"]))
+            version = str(scalar(state["cma_version"]))
             if version != cma.__version__:
                 raise UserError(f"cmaes: checkpoint written with cma {version}, installed is "
                                 f"{cma.__version__}; an exact resume needs the same version")
             bounds = np.asarray(state["bounds"], dtype=np.float64).reshape(-1)
-            opt = cls(int(_scalar(state["n_genes"])), int(_scalar(state["population"])),
-                      int(_scalar(state["seed"])), sigma0=float(_scalar(state["sigma0"])),
+            opt = cls(int(scalar(state["n_genes"])), int(scalar(state["population"])),
+                      int(scalar(state["seed"])), sigma0=float(scalar(state["sigma0"])),
                       bounds=(float(bounds[0]), float(bounds[1])),
-                      diagonal=bool(_scalar(state["diagonal"])),
+                      diagonal=bool(scalar(state["diagonal"])),
                       x0=np.asarray(state["x0"], dtype=np.float64))
-            opt.generation = int(_scalar(state["generation"]))
-            if int(_scalar(state["has_best"])):
+            opt.generation = int(scalar(state["generation"]))
+            if int(scalar(state["has_best"])):
                 opt._best_genome = np.asarray(state["best_genome"], dtype=np.float64).reshape(-1)
-                opt._best_fitness = float(_scalar(state["best_fitness"]))
+                opt._best_fitness = float(scalar(state["best_fitness"]))
             opt._rng.bit_generator.state = {
-                "bit_generator": str(_scalar(state["rng_bit_generator"])),
-                "state": {"state": int(str(_scalar(state["rng_state"])), 16),
-                          "inc": int(str(_scalar(state["rng_inc"])), 16)},
-                "has_uint32": int(_scalar(state["rng_has_uint32"])),
-                "uinteger": int(_scalar(state["rng_uinteger"])),
+                "bit_generator": str(scalar(state["rng_bit_generator"])),
+                "state": {"state": int(str(scalar(state["rng_state"])), 16),
+                          "inc": int(str(scalar(state["rng_inc"])), 16)},
+                "has_uint32": int(scalar(state["rng_has_uint32"])),
+                "uinteger": int(scalar(state["rng_uinteger"])),
             }
-            manifest = json.loads(str(_scalar(state["pycma_manifest"])))
-            _restore(opt._es, manifest, state)
-            if int(_scalar(state["has_pending"])):
+            manifest = json.loads(str(scalar(state["pycma_manifest"])))
+            pycma_state.restore(opt._es, manifest, state)
+            if int(scalar(state["has_pending"])):
                 geno = np.asarray(state["pending_genotypes"], dtype=np.float64)
                 geno = geno.reshape(-1, opt.n_genes)
                 for g in geno:  # as ask() does, so tell() finds the genotypes it sampled
@@ -243,172 +240,3 @@ class CMAES:
         except KeyError as e:
             raise UserError(f"cmaes: checkpoint state lacks {e.args[0]!r}") from None
         return opt
-
-
-# -- extraction / restoration of pycma internals ----------------------------------------
-def _resolve(es, path: str):
-    obj = es
-    for part in path.split(".")[1:]:
-        obj = getattr(obj, part)
-    return obj
-
-
-def _encode(value):
-    """(tag, plain value) for a plain-data attribute, or None if it is not plain data."""
-    if value is None:
-        return "none", None
-    if isinstance(value, (bool, np.bool_)):
-        return ("bool" if isinstance(value, bool) else "np.bool_"), int(value)
-    if isinstance(value, (int, np.integer)):
-        return ("int" if isinstance(value, int) else "np.int64"), int(value)
-    if isinstance(value, (float, np.floating)):
-        return ("float" if type(value) is float else "np.float64"), float(value)
-    if isinstance(value, str):
-        return "str", value
-    if isinstance(value, np.ndarray):
-        if value.dtype.kind not in "biuf":
-            return None
-        # memory order matters: BLAS may round differently for C- and Fortran-ordered operands
-        order = "F" if value.flags.f_contiguous and not value.flags.c_contiguous else "C"
-        return (f"ndarray:{value.dtype.str}:{order}:{json.dumps(list(value.shape))}",
-                np.array(value, order="C", copy=True))
-    if type(value) is dict:  # small caches such as the sampler's {'c1': .., 'cmu': ..}
-        if all(type(k) is str and isinstance(v, (int, float, np.integer, np.floating))
-               and not isinstance(v, (bool, np.bool_)) for k, v in value.items()):
-            return "dict[json]", json.dumps({k: (int(v) if isinstance(v, (int, np.integer))
-                                                 else float(v)) for k, v in value.items()})
-        return None
-    if type(value) in (list, tuple):
-        kind = "list" if type(value) is list else "tuple"
-        if len(value) == 0:
-            return f"{kind}[empty]", np.zeros(0)
-        if all(type(v) is float for v in value):
-            return f"{kind}[float]", np.array(value, dtype=np.float64)
-        if all(isinstance(v, np.float64) for v in value):
-            return f"{kind}[np.float64]", np.array(value, dtype=np.float64)
-        if all(type(v) is bool for v in value):
-            return f"{kind}[bool]", np.array(value, dtype=np.int64)
-        if all(type(v) is int for v in value):
-            return f"{kind}[int]", np.array(value, dtype=np.int64)
-        if all(isinstance(v, np.ndarray) and v.dtype == np.float64 for v in value) \
-                and len({v.shape for v in value}) == 1:
-            return f"{kind}[ndarray]", np.stack(value)
-    return None
-
-
-def _decode(tag: str, value):
-    if tag == "none":
-        return None
-    if tag in ("bool", "np.bool_"):
-        b = bool(_scalar(value))
-        return b if tag == "bool" else np.bool_(b)
-    if tag == "int":
-        return int(_scalar(value))
-    if tag == "np.int64":
-        return np.int64(_scalar(value))
-    if tag == "float":
-        return float(_scalar(value))
-    if tag == "np.float64":
-        return np.float64(_scalar(value))
-    if tag == "str":
-        return str(_scalar(value))
-    if tag.startswith("ndarray:"):
-        _, dtype, order, shape = tag.split(":", 3)
-        arr = np.array(value, dtype=np.dtype(dtype)).reshape(json.loads(shape))
-        return np.asfortranarray(arr) if order == "F" else np.ascontiguousarray(arr)
-    if tag == "dict[json]":
-        return json.loads(str(_scalar(value)))
-    kind, _, elem = tag.partition("[")
-    elem = elem.rstrip("]")
-    wrap = list if kind == "list" else tuple
-    arr = np.asarray(value)
-    if elem == "empty":
-        return wrap()
-    if elem == "float":
-        return wrap(float(v) for v in arr.astype(np.float64).reshape(-1))
-    if elem == "np.float64":
-        return wrap(np.float64(v) for v in arr.astype(np.float64).reshape(-1))
-    if elem == "bool":
-        return wrap(bool(v) for v in arr.reshape(-1))
-    if elem == "int":
-        return wrap(int(v) for v in arr.reshape(-1))
-    if elem == "ndarray":
-        return wrap(np.array(row, dtype=np.float64) for row in arr.astype(np.float64))
-    raise UserError(f"cmaes: unknown state tag {tag!r}")
-
-
-def _extract(es, manifest: dict) -> dict:
-    """Plain-data attributes of the captured pycma objects. Arrays shared between objects
-    (``es.C is es.sm.C``) are recorded as aliases, and views into another captured array
-    (``es.dC`` is the diagonal of ``es.sm.C``) as views, so in-place updates after a resume
-    reach the same places as before."""
-    items = []
-    for path in _CAPTURED_OBJECTS:
-        obj = _resolve(es, path)
-        skipped = _SKIPPED_ATTRS.get(path, set())
-        attrs = sorted(vars(obj).items())
-        if isinstance(obj, list):
-            attrs.append((_ITEMS, list(obj)))
-        items += [(f"{_PREFIX}{path}.{attr}", value) for attr, value in attrs
-                  if attr not in skipped]
-    owners = {}  # id -> key, arrays that own their (contiguous) memory
-    for key, value in items:
-        if (isinstance(value, np.ndarray) and value.flags.owndata
-                and (value.flags.c_contiguous or value.flags.f_contiguous)
-                and value.dtype.kind in "biuf" and id(value) not in owners):
-            owners[id(value)] = key
-    owner_arrays = {k: v for k, v in items if owners.get(id(v)) == k}
-    out: dict = {}
-    for key, value in items:
-        if isinstance(value, np.ndarray) and id(value) in owners and owners[id(value)] != key:
-            manifest[key] = "alias:" + owners[id(value)]
-            continue
-        if isinstance(value, np.ndarray) and not value.flags.owndata:
-            base_key = next((k for k, b in owner_arrays.items()
-                             if b.dtype == value.dtype and np.shares_memory(b, value)), None)
-            if base_key is not None:
-                base = owner_arrays[base_key]
-                offset = (value.__array_interface__["data"][0]
-                          - base.__array_interface__["data"][0])
-                layout = [offset, list(value.shape), list(value.strides),
-                          bool(value.flags.writeable)]
-                manifest[key] = f"view:{base_key}:{json.dumps(layout)}"
-                continue
-        enc = _encode(value)
-        if enc is None:
-            continue
-        tag, plain = enc
-        manifest[key] = tag
-        if plain is not None:
-            out[key] = plain
-    return out
-
-
-def _restore(es, manifest: dict, state: dict) -> None:
-    restored: dict[str, object] = {}
-
-    def derived(k):
-        return manifest[k].startswith(("alias:", "view:"))
-
-    for key in sorted(manifest, key=derived):  # owners first, then aliases and views
-        tag = manifest[key]
-        path, _, attr = key[len(_PREFIX):].rpartition(".")
-        obj = _resolve(es, path)
-        if tag.startswith("alias:"):
-            value = restored[tag[len("alias:"):]]
-        elif tag.startswith("view:"):
-            base_key, layout = tag[len("view:"):].split(":", 1)
-            offset, shape, strides, writeable = json.loads(layout)
-            base = restored[base_key]
-            value = np.ndarray(tuple(shape), dtype=base.dtype, buffer=base, offset=offset,
-                               strides=tuple(strides))
-            value.flags.writeable = bool(writeable) and base.flags.writeable
-        else:
-            value = _decode(tag, state.get(key))
-        restored[key] = value
-        if attr == _ITEMS:
-            obj[:] = value
-        else:
-            vars(obj)[attr] = value
-    if not hasattr(es, "timer"):  # pycma creates its wall-clock timer in the first ask()
-        es.timer = cma_utils.ElapsedWCTime()

@@ -15,7 +15,7 @@ import json
 
 import numpy as np
 
-from animata.config import GASection
+from animata.config import Config, GASection
 
 
 def mutate(genomes: np.ndarray, rate: float, rng: np.random.Generator, low: float = -1.0,
@@ -92,6 +92,16 @@ class GA:
         self._best_genome = self.population[0].copy()
         self._best_fitness = -np.inf
 
+    @classmethod
+    def from_config(cls, cfg: Config, n_genes: int, neuron_slices: np.ndarray) -> "GA":
+        """The run's GA (the registry's constructor shape)."""
+        return cls(n_genes, cfg.ga, neuron_slices, cfg.run.seed)
+
+    @staticmethod
+    def memory_bytes(n_genes: int, cfg: Config) -> int:
+        """Nothing beyond the population (counted by the run's estimate for every optimizer)."""
+        return 0
+
     def ask(self) -> np.ndarray:
         return self.population
 
@@ -118,14 +128,14 @@ class GA:
         return self._best_fitness
 
     def state(self) -> dict:
-        return {"optimizer": self.name, "generation": self.generation, "population": self.population,
+        return {"name": self.name, "generation": self.generation, "population": self.population,
                 "best_genome": self._best_genome, "best_fitness": self._best_fitness,
                 "neuron_slices": self.slices, "rng": json.dumps(self.rng.bit_generator.state)}
 
     @classmethod
-    def from_state(cls, state: dict, params: GASection) -> "GA":
+    def from_state(cls, state: dict, cfg: Config) -> "GA":
         ga = cls.__new__(cls)
-        ga.params = params
+        ga.params = cfg.ga
         ga.slices = np.asarray(state["neuron_slices"], dtype=np.int64)
         ga.rng = np.random.default_rng()
         ga.rng.bit_generator.state = json.loads(str(state["rng"]))

@@ -1,15 +1,15 @@
 """Replay the best genome of a run: the same simulation the fitness saw, recorded frame by frame."""
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import mujoco
 import numpy as np
 
-from animata import config as config_mod
 from animata.errors import UserError
 from animata.evaluate.episode import EpisodeResult, Simulator
+from animata.run.memory import check_replay_memory
+from animata.run.rundir import RunDir
 from animata.trajectory import Trajectory
 from animata.world.builder import World
 
@@ -118,48 +118,11 @@ def simulate_genome(world: World, cfg, genome: np.ndarray, pattern: int, steps: 
     return rec.trajectory(lights, info), res
 
 
-def replay_memory(world: World, steps: int) -> int:
-    """Bytes a recorded replay of `steps` control steps needs: the Recorder keeps one frame per
-    step (qpos, body poses, controls, CPG, angles, sensors, contacts) as small arrays in lists,
-    then copies them into the Trajectory (factor 2), plus numpy's per-array overhead."""
-    m = world.model
-    n = world.n_creatures
-    floats = (m.nq + m.nbody * 7 + m.nu + 2 * n * world.n_dof + n * world.n_sensors * 3
-              + n * world.feet.shape[1] + 2 * n)
-    return (steps + 1) * (2 * 8 * floats + 10 * 112)
-
-
-def check_replay_memory(world: World, steps: int, limit_fraction: float = 0.8) -> int:
-    """Refuse up front a replay whose recording would not fit in memory (UserError); the estimate."""
-    from animata.run import available_memory
-    est = replay_memory(world, steps)
-    avail = available_memory()
-    if avail is not None and est > limit_fraction * avail:
-        raise UserError(f"recording {steps} steps would need about {est / 2**30:.1f} GiB but only "
-                        f"{avail / 2**30:.1f} GiB is available; use fewer --steps")
-    return est
-
-
-def load_run(run_dir: Path):
-    """(cfg, best) of a run directory, or UserError if it is not one."""
-    from animata.run import is_run_dir
-    run_dir = Path(run_dir)
-    if not run_dir.is_dir() or not is_run_dir(run_dir):
-        raise UserError(f"{run_dir} is not an animata run directory (no config.toml and best.json)")
-    cfg = config_mod.from_dict(config_mod.read_toml(run_dir / "config.toml"), str(run_dir / "config.toml"))
-    try:
-        best = json.loads((run_dir / "best.json").read_text())
-        np.asarray(best["genome"], dtype=np.float64)
-    except (ValueError, KeyError, TypeError):
-        raise UserError(f"{run_dir / 'best.json'} is malformed") from None
-    return cfg, best
-
-
 def replay_run(run_dir: Path, pattern: int = 0, steps: int | None = None) -> tuple[mujoco.MjModel, Trajectory]:
     """The run's best genome in ``pattern`` for ``steps`` control steps (default: the run's episode)."""
-    from animata.run import world_for
-    cfg, best = load_run(run_dir)
-    world = world_for(cfg, Path(run_dir))
+    run = RunDir(run_dir)
+    cfg, best = run.load()
+    world = run.world(cfg)
     n = len(world.scenario.patterns)
     if not 0 <= pattern < n:
         raise UserError(f"--pattern must be in [0, {n - 1}] for scenario {world.scenario.name}, got {pattern}")

@@ -1,6 +1,6 @@
 """What emerged: the closing summary of `animata evolve` and `animata render`.
 
-Every number comes from `animata.cli.analyze.analyze_run`, the code behind `animata analyze
+Every number comes from `animata.analysis.report.analyze_run`, the code behind `animata analyze
 --json`, with its defaults (the run's episode length, 1 s of start-up left out of the gait
 metrics): the summary of a run equals `animata analyze DIR --all-patterns --json` for the best
 and `... --genome generation0` for the baseline. `summary.json` in the run directory holds the
@@ -12,8 +12,8 @@ import importlib.util
 import math
 from pathlib import Path
 
-PRODUCTS = {"html": "viewer.html", "video": "best.mp4", "gltf": "best.glb", "plots": "plots"}
-SUMMARY_FILE = "summary.json"
+from animata.analysis.report import analyze_run, json_ready
+from animata.run.rundir import GENERATION0, PRODUCTS, SUMMARY, RunDir
 
 
 def headline(r: dict, obstacles: bool = False) -> dict:
@@ -42,32 +42,29 @@ def headline(r: dict, obstacles: bool = False) -> dict:
 
 def collect(run_dir: Path, progress: bool = True) -> dict:
     """The summary of a run as data: the best's and generation 0's best's headline per pattern."""
-    from animata.cli.analyze import _clean, analyze_run
-    from animata.replay import load_run
-    from animata.run import scenario_for
     run_dir = Path(run_dir)
-    cfg, best = load_run(run_dir)
-    sc = scenario_for(cfg, run_dir)
+    run = RunDir(run_dir)
+    cfg, best = run.load()
+    sc = run.scenario(cfg)
     n = len(sc.patterns)
 
-    has_g0 = (run_dir / "generation0.json").is_file()
+    has_g0 = (run_dir / GENERATION0).is_file()
     from animata.progress import bar as progress_bar
     bar = progress_bar(total=n * (1 + has_g0), enabled=progress, desc="what emerged: replaying", unit="episode")
 
     def side(genome: str) -> list[dict]:
         out = []
         for p in range(n):
-            out.append(_clean(headline(analyze_run(run_dir, p, genome=genome), bool(sc.obstacles))))
+            out.append(json_ready(headline(analyze_run(run_dir, p, genome=genome), bool(sc.obstacles))))
             bar.update(1)
         return out
 
     try:
         data = {"run_dir": str(run_dir), "scenario": cfg.run.scenario, "generation": best["generation"],
-                "fitness": _clean(best["fitness"]), "best": side("best")}
+                "fitness": json_ready(best["fitness"]), "best": side("best")}
         if has_g0:
-            import json
-            base = json.loads((run_dir / "generation0.json").read_text())
-            data["generation0"] = {"fitness": _clean(base["fitness"]), "patterns": side("generation0")}
+            base = run.genome_record("generation0")
+            data["generation0"] = {"fitness": json_ready(base["fitness"]), "patterns": side("generation0")}
     finally:
         bar.close()
     return data
@@ -157,5 +154,5 @@ def summarize(run_dir: Path, products: dict | None = None, write: bool = True, p
                 + "\n".join(["open:"] + open_lines(run_dir, products)))
     if write:
         from animata.storage import atomic_write_text
-        atomic_write_text(Path(run_dir) / SUMMARY_FILE, json.dumps(data, indent=2) + "\n")
+        atomic_write_text(Path(run_dir) / SUMMARY, json.dumps(data, indent=2) + "\n")
     return text(data, open_lines(run_dir, products))

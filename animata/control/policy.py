@@ -1,0 +1,78 @@
+"""The one control step: sensor readings -> ANN (eq. 4-5) -> CPG parameters -> CPG (eq. 6-8) ->
+normalised torques, for any number of controller rows (one row = one creature of one simulation).
+
+The evaluator (animata.evaluate.episode), its replays and the naive reference loop of
+animata.evaluate.bench all step their controllers here, so the inputs (ann.light_gain,
+ann.inputs = centred), the light-skip synapses and the CPG start state cannot drift between them.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from animata import sensors
+from animata.config import Config
+from animata.control import ann
+from animata.control.controller import layout_for
+from animata.control.cpg import CPG, start_state
+from animata.world.builder import World
+
+
+def readings(pos: np.ndarray, mat: np.ndarray, lights: np.ndarray, water, pressure_threshold: float):
+    """(readings (..., nsens, 3) of S_L, S_I, S_P; the sensors' x axes) from the sensor sites' poses.
+
+    pos (..., nsens, 3), mat (..., nsens, 9) row-major; lights (..., 1, n_lights, 5) as
+    sensors.light_strength takes them; water: the scenario's animata.world.water.Water or None
+    (S_P = 0 out of water)."""
+    axis = mat[..., [0, 3, 6]]  # site x axis in world coordinates
+    up = mat[..., [2, 5, 8]]
+    s_l = sensors.light_strength(pos, axis, lights)
+    s_i = sensors.inclination(up)
+    if water is not None:
+        s_p = sensors.pressure_signal(water.pressure(pos), pressure_threshold)
+    else:
+        s_p = np.zeros_like(s_l)
+    return np.stack([s_l, s_i, s_p], axis=-1), axis
+
+
+class Policy:
+    """The controllers of `rows` rows: their layout, input conditioning and CPG state."""
+
+    def __init__(self, world: World, cfg: Config, rows: int):
+        self.cfg = cfg
+        self.layout = layout_for(world, cfg)
+        self.input_gain = np.array([cfg.ann.light_gain, 1.0, 1.0])  # per reading: S_L, S_I, S_P
+        # ann.inputs = centred: each input minus its upright-rest value (S_I = 1, cos(theta_A) = 1)
+        self.centred = cfg.ann.inputs == "centred"
+        self.input_rest = np.array([0.0, 1.0, 0.0])
+        c = cfg.cpg
+        self.cpg = CPG(rows, world.n_dof, c.a, c.tr, c.ta, c.inhibitors, world.dt, c.dt_substeps, c.output_scale)
+        self.x0 = start_state(world.n_dof)
+        self.last_outputs: np.ndarray | None = None  # the ANN outputs of the last act()
+
+    def controllers(self, genomes: np.ndarray, row_ind: np.ndarray) -> tuple[list[np.ndarray], np.ndarray]:
+        """(layer weights, motor synapses) per row; row r runs genome row_ind[r]."""
+        weights = [lw[row_ind] for lw in self.layout.unpack(genomes)]
+        return weights, self.layout.motor_weights(genomes)[row_ind]
+
+    def reset(self) -> None:
+        """Every row's CPG back to its start state."""
+        self.cpg.reset(np.broadcast_to(self.x0, self.cpg.x.shape))
+
+    def act(self, weights: list[np.ndarray], motor: np.ndarray, reading: np.ndarray, angle: np.ndarray,
+            omega: np.ndarray, rows: slice = slice(None)) -> np.ndarray:
+        """Normalised torques (n, ndof) of the n rows `rows` from their readings (n, ..., 3) and joint
+        angles and velocities (n, ndof); weights and motor hold those rows only."""
+        n = len(angle)
+        cos_a, om = sensors.joint_inputs(angle, omega, self.cfg.sensors.omega_max)
+        sensed = reading * self.input_gain  # S_L x ann.light_gain (x 1.0 is exact: the paper's inputs)
+        if self.centred:
+            sensed = sensed - self.input_rest
+            cos_a = cos_a - 1.0
+        inputs = np.concatenate([sensed.reshape(n, -1), cos_a, om], axis=1)
+        skip = sensed[..., 0].reshape(n, -1) if self.layout.skip else None
+        out = ann.forward(weights, inputs, self.cfg.ann.temperature, skip)
+        self.last_outputs = out
+        g, b, o = self.layout.cpg_parameters(out, self.cfg.cpg)
+        if self.layout.phase:
+            return self.cpg.step(g, b, rows, o, mix=motor)
+        return self.cpg.step(g, b, rows, o) * motor

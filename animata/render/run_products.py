@@ -1,0 +1,71 @@
+"""A run directory rendered: its best genome replayed (the simulation the fitness saw) and turned
+into the requested products, under the run's lock; complete products are kept unless forced."""
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+from animata.errors import UserError
+from animata.render import integrity
+from animata.render.products import render_products
+from animata.render.video import video_frames
+from animata.run import lock as rundir_lock
+from animata.run.replay import replay_run
+from animata.run.rundir import HISTORY, PRODUCTS, RunDir
+
+PLOT_NAMES = ["joint_angles", "cpg", "trajectory", "footfall"]
+
+
+def default_products(run_dir: Path) -> dict[str, Path]:
+    """The products `animata render DIR` writes by default, as absolute paths in the run directory."""
+    return {k: Path(run_dir).resolve() / v for k, v in PRODUCTS.items()}
+
+
+def render_run(run_dir: Path, products: dict[str, Path | None], pattern: int = 0, *, steps: int | None = None,
+               patterns: list[int] | None = None, video_options: dict | None = None, force: bool = False,
+               progress: bool = True, skin: bool = False, log=print,
+               warn=lambda s: print(s, file=sys.stderr, flush=True)) -> dict:
+    """Write the products whose path is not None ({"video", "html", "gltf", "plots"} -> path).
+
+    steps: replay length (default the run's episode); patterns: the video shows these start
+    patterns one after the other; video_options: animata.render.video.render_video's (a
+    "frames_dir" there writes the PNG sequence too). Without force a product already complete is
+    kept (said with `log`) and, when all are, UserError. Returns render_products' result."""
+    run = RunDir(run_dir)
+    cfg, _ = run.load()
+    paths = dict(products)
+    vopts = dict(video_options or {})
+    frames_dir = vopts.get("frames_dir")
+    history = run / HISTORY
+    plot_names = PLOT_NAMES + (["fitness"] if history.is_file() else [])
+    n_pat = len(patterns) if patterns else 1
+    frames = n_pat * video_frames((steps or cfg.episode.steps) + 1, cfg.episode.control_hz, vopts.get("fps"))
+    if patterns or steps is not None or vopts.get("fps") is not None:
+        # a video made with other options has another frame count: any complete MP4 counts as
+        # complete (kept, or replaced only with --force), never silently overwritten
+        frames = None
+    wanted = {k: p for k, p in paths.items() if p is not None}
+    done = {k for k, p in wanted.items()
+            if integrity.complete(k, p, video_frames=frames, plot_names=plot_names)}
+    if not force and done:
+        if done == set(wanted):
+            raise UserError(f"refusing to overwrite {', '.join(str(wanted[k]) for k in wanted)} (use --force)")
+        # an interrupted render: what is complete is kept, the rest (missing or incomplete) is made
+        for k in done:
+            log(f"{k:>6}: kept {wanted[k]} (complete; --force to redo it)")
+            paths[k] = None
+    lock = rundir_lock.acquire(run.path)
+    try:
+        model, traj = replay_run(run.path, pattern, steps)
+        trajs = None
+        if patterns and (paths.get("video") is not None or frames_dir is not None):
+            trajs = [traj if k == pattern else replay_run(run.path, k, steps)[1] for k in patterns]
+        if traj.meta.get("unstable"):
+            warn(f"animata: warning: the replay of {run.path} is unstable (MuJoCo warned, or the genome is not "
+                 "finite): the products show a diverged, reset simulation")
+        return render_products(model, traj, run.path, video=paths.get("video"), html=paths.get("html"),
+                               gltf=paths.get("gltf"), plots=paths.get("plots"),
+                               history_csv=history if history.is_file() else None, progress=progress,
+                               video_options=vopts, video_trajs=trajs, skin=skin)
+    finally:
+        rundir_lock.release(lock)

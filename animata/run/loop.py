@@ -1,0 +1,216 @@
+"""The generations loop: ask -> evaluate -> tell -> log -> checkpoint, in a run directory.
+
+The world is built once per run and handed to the optimizer factory, the memory estimate and the
+evaluator. What the directory holds is animata.run.rundir's; what a resume checks is
+animata.run.resume's. All writes are atomic.
+"""
+from __future__ import annotations
+
+import json
+import math
+import signal
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from animata.config import Config
+from animata.control.controller import layout_for
+from animata.errors import UserError
+from animata.evaluate.base import make_evaluator
+from animata.evolve import registry
+from animata.progress import GenerationProgress
+from animata.run import lock as rundir_lock
+from animata.run import resume as resume_mod
+from animata.run.memory import estimate_memory
+from animata.run.rundir import RunDir
+from animata.storage import load_checkpoint, save_checkpoint
+from animata.world.builder import World
+from animata.world.load import load_world
+
+
+def _stats(f: np.ndarray) -> tuple[float, float, float]:
+    ok = f[np.isfinite(f)]
+    if not len(ok):
+        return -math.inf, math.nan, math.nan
+    return float(ok.max()), float(ok.mean()), float(ok.std())
+
+
+class _Stop(BaseException):
+    """Raised by the first SIGINT/SIGTERM while a generation is being evaluated: the generation is
+    abandoned at once (within a control period); nothing of it has been written."""
+
+
+class _Interrupt:
+    """SIGINT/SIGTERM during the evaluation of a generation stop it at once (`_Stop`, raised in
+    the main thread when the current control period's physics returns); during the writes that
+    follow a generation they set a flag checked once the writes are done (writes are never cut)."""
+
+    def __init__(self):
+        self.hit = None
+        self.stoppable = False
+        self.cut = False  # True when a generation was abandoned
+
+    def __enter__(self):
+        self.old = {s: signal.signal(s, self._handle) for s in (signal.SIGINT, signal.SIGTERM)}
+        return self
+
+    def _handle(self, signum, frame):
+        if self.hit is not None:  # second Ctrl-C: stop now (the last checkpoint stays valid)
+            raise KeyboardInterrupt
+        self.hit = signal.Signals(signum).name
+        if self.stoppable:
+            self.stoppable = False
+            self.cut = True
+            raise _Stop
+
+    def __exit__(self, *exc):
+        for s, h in self.old.items():
+            signal.signal(s, h)
+        return False
+
+
+
+def _interrupted_message(sig: str, generations: int, cut: bool, resume_cmd: str) -> str:
+    """What an interrupted run has on disk, truthfully: the completed generations, or nothing."""
+    lost = f"generation {generations} was cut short and is lost; " if cut else ""
+    if generations == 0:
+        return (f"interrupted by {sig} before the first generation completed; {lost}nothing was saved "
+                "(no checkpoint): start again with --force")
+    return (f"interrupted by {sig} after generation {generations}: generations 0-{generations - 1} are "
+            f"saved and the checkpoint is valid; {lost}Resume with: {resume_cmd}")
+
+
+@dataclass
+class RunResult:
+    out: Path
+    generations: int
+    best_fitness: float
+    interrupted: str | None
+    lock: object = None  # with evolve(keep_lock=True): the run directory's lock, still held
+
+
+def _fmt(x: float) -> str:
+    return f"{x:.6g}" if math.isfinite(x) else str(x)
+
+
+
+def evolve(cfg: Config, out: Path, resume: bool = False, force: bool = False, progress: bool = True,
+           log=print, explicit: dict | None = None, keep_lock: bool = False,
+           ray_address: str | None = None) -> RunResult:
+    """Run (or, with resume, continue) the generations loop in `out`.
+
+    The directory's lock (animata.run.lock) is held from the first write to the return; with
+    `keep_lock` a successful call returns still holding it (RunResult.lock: release it with
+    animata.run.lock.release), so that what follows (the final render) runs under the same lock.
+
+    Everything that can be refused is checked before the first write: the directory, the
+    checkpoint (format, checksums, configuration, optimizer state), the creature and scenario,
+    the memory estimate. `explicit` holds the options the user gave (section -> key -> value);
+    on resume any that contradicts the stored config is refused. `ray_address`: the Ray cluster
+    of run.engine = "ray" (None: a Ray of its own on this machine).
+    """
+    run = RunDir(out)
+    run.check(resume, force)
+    if resume:
+        state, meta = load_checkpoint(run.path)
+        cfg = resume_mod.resume_config(cfg, run, meta, explicit)
+    # the one world of this run: a resumed run's from its own copies of creature and scenario files
+    world = run.world(cfg) if resume else load_world(cfg)
+    estimate_memory(cfg, world)
+    if resume:
+        resume_mod.restore_checked(cfg, state, meta, world, run)
+    # Everything checked: take the directory's lock (held for the run's life), then check again
+    # under it, since another process may have changed the directory in between.
+    run.create()
+    lock = rundir_lock.acquire(run.path)
+    res = None
+    try:
+        res = _evolve_locked(cfg, run, resume, force, progress, log, explicit, world, ray_address)
+        if keep_lock:
+            res.lock = lock
+        return res
+    finally:
+        if res is None or not keep_lock:
+            rundir_lock.release(lock)
+
+
+def _best_record(cfg: Config, res, genomes: np.ndarray, g: int) -> dict:
+    """best.json's record of the generation's best individual."""
+    i = int(np.argmax(res.fitness))
+    return {"fitness": float(res.fitness[i]), "generation": g,
+            "pattern_fitness": (res.V[i] * res.L[i]).sum(axis=1).tolist(),
+            "V": res.V[i].tolist(), "L": res.L[i].tolist(),
+            "genome": genomes[i].tolist(), "n_genes": genomes.shape[1],
+            "scenario": cfg.run.scenario, "optimizer": cfg.run.optimizer}
+
+
+def _evolve_locked(cfg: Config, run: RunDir, resume: bool, force: bool, progress: bool, log,
+                   explicit: dict | None, world: World, ray_address: str | None) -> RunResult:
+    out = run.path
+    run.check(resume, force)
+    stored_generations = None
+    if resume:
+        state, meta = load_checkpoint(out)
+        cfg = resume_mod.resume_config(cfg, run, meta, explicit)
+        stored_generations = run.stored_config().run.generations
+        opt = resume_mod.restore_checked(cfg, state, meta, world, run)
+        history, best = resume_mod.resume_records(meta, run, opt.generation)
+    else:
+        opt = registry.make(cfg, layout_for(world, cfg))
+        history, best = [], None
+        run.start(cfg, world, force)
+    n_ind = len(opt.ask())
+    evaluator = make_evaluator(world, cfg, n_ind, ray_address)
+    bar = GenerationProgress(cfg.run.generations, opt.generation, cfg.episode.steps / cfg.episode.control_hz,
+                             enabled=progress)
+    sim_steps = n_ind * len(world.scenario.patterns) * cfg.episode.steps
+    interrupted = None
+    intr = None
+    try:
+        with _Interrupt() as intr:
+            while opt.generation < cfg.run.generations:
+                t0 = time.perf_counter()
+                bar.begin(opt.generation)
+                genomes = opt.ask().copy()
+                intr.stoppable = True
+                try:
+                    res = evaluator.evaluate(genomes, progress=bar.update) if bar.live else evaluator.evaluate(genomes)
+                finally:
+                    intr.stoppable = False
+                opt.tell(res.fitness)
+                secs = time.perf_counter() - t0
+                g = opt.generation - 1
+                bmax, mean, std = _stats(res.fitness)
+                history.append({"generation": g, "best": _fmt(bmax), "mean": _fmt(mean), "std": _fmt(std),
+                                "best_so_far": _fmt(opt.best_fitness), "unstable": int(res.unstable.sum()),
+                                "evaluations": len(genomes), "seconds": f"{secs:.3f}",
+                                "evals_per_s": f"{len(genomes) / secs:.2f}"})
+                if best is None or res.fitness[int(np.argmax(res.fitness))] > best["fitness"]:
+                    best = _best_record(cfg, res, genomes, g)
+                best_text = json.dumps(best)
+                try:
+                    run.write_generation(history, best_text, g)
+                    # the checkpoint carries history and best too: a resume needs nothing else
+                    save_checkpoint(out, opt.state(), resume_mod.checkpoint_meta(cfg, opt.generation, history,
+                                                                                  best_text))
+                except OSError as e:
+                    raise UserError(f"cannot write to {out} ({e.strerror}) after generation {g}; the last checkpoint "
+                                    f"is intact: resume with {resume_mod.resume_command(cfg, out, stored_generations)}"
+                                    ) from None
+                bar.end(g, bmax, mean, opt.best_fitness, secs, sim_steps)
+                if intr.hit:
+                    interrupted = intr.hit
+                    break
+    except (KeyboardInterrupt, _Stop):
+        interrupted = (intr.hit if intr is not None else None) or "SIGINT"
+    finally:
+        bar.close()
+        evaluator.close()
+    done = opt.generation
+    if interrupted:  # what is on disk, read back: the truth even after a second Ctrl-C mid-write
+        done = resume_mod.saved_generations(run)
+        log(_interrupted_message(interrupted, done, bool(intr is not None and intr.cut),
+                                 resume_mod.resume_command(cfg, out, stored_generations)))
+    return RunResult(out, done, opt.best_fitness, interrupted)

@@ -1,0 +1,40 @@
+"""Config -> World: the creature, the scenario and the compiled world of a run, built once.
+
+A run directory keeps copies of a creature file and of a scenario file it was started with
+(animata.run.rundir names them); given those copies, they win over the original paths, so that
+editing or deleting an original cannot change a resumed run or a replay.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+from animata import config as config_mod
+from animata.config import Config
+from animata.creature.loader import CreatureInfo, load_creature
+from animata.world import scenario as scenario_mod
+from animata.world.builder import World, build_world
+
+
+def is_scenario_file(name: str) -> bool:
+    """True when run.scenario names a file (a .toml or a path), False for a built-in name."""
+    return name.endswith(".toml") or "/" in name
+
+
+def creature_for(cfg: Config, saved: Path | None = None) -> CreatureInfo:
+    """The run's creature: the saved copy of a creature file, if there is one, wins over the original."""
+    if saved is not None and saved.is_file() and cfg.run.creature:
+        return load_creature(str(saved))
+    return load_creature(cfg.run.creature or None)
+
+
+def scenario_for(cfg: Config, saved: Path | None = None) -> scenario_mod.Scenario:
+    """The run's scenario: for a scenario given as a file, the saved copy (if any) wins."""
+    if saved is not None and is_scenario_file(cfg.run.scenario) and saved.is_file():
+        return scenario_mod.parse(config_mod.read_toml(saved), cfg.run.scenario)
+    return scenario_mod.load(cfg.run.scenario)
+
+
+def load_world(cfg: Config, creature_copy: Path | None = None, scenario_copy: Path | None = None) -> World:
+    """The compiled world of cfg (with a run's saved copies of its creature and scenario files)."""
+    return build_world(scenario_for(cfg, scenario_copy), creature_for(cfg, creature_copy), cfg.episode.substeps,
+                       cfg.episode.integrator, cfg.episode.control_hz)

@@ -122,14 +122,15 @@ def nearest_existing(p: Path) -> Path:
     return p
 
 
-def probe_writable(d: Path) -> None:
-    """Create and delete a temporary file in d, or OSError (access() says yes to root even on
-    read-only mounts)."""
+def unwritable(d: Path) -> str | None:
+    """Why no new file can be created in folder d (the OS's reason), or None when one can: a
+    temporary file is created and deleted there (access() says yes to root even on read-only mounts)."""
     try:
         with tempfile.TemporaryFile(dir=d):
             pass
     except OSError as e:
-        raise OSError(e.errno, e.strerror) from None
+        return e.strerror
+    return None
 
 
 def _jsonable(v):

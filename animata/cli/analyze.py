@@ -32,16 +32,14 @@ def add_parser(sub) -> None:
 def _check_save(p: Path) -> None:
     """--save: its folder must exist and take a new file; one line otherwise."""
     from animata.errors import UserError
-    from animata.storage import probe_writable
+    from animata.storage import unwritable
     if p.is_dir():
         raise UserError(f"--save {p}: is a directory; give a file name (e.g. {p / 'replay.npz'})")
     folder = p.parent if str(p.parent) else Path(".")
     if not folder.is_dir():
         raise UserError(f"--save {p}: folder {folder} does not exist")
-    try:
-        probe_writable(folder)
-    except OSError as e:
-        raise UserError(f"--save {p}: folder {folder} is not writable ({e.strerror})") from None
+    if (why := unwritable(folder)) is not None:
+        raise UserError(f"--save {p}: folder {folder} is not writable ({why})")
 
 
 def _f(v, fmt=".3g", unit=""):

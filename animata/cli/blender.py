@@ -5,12 +5,14 @@ import json
 from pathlib import Path
 
 
+DESCRIPTION = ("Import DIR/best.glb into a headless Blender (blender on PATH or $BLENDER), set the frame rate "
+               "and the frame range to the whole episode, add a camera that follows the creature and a sun, save "
+               "DIR/best.blend, and render a still or a PNG sequence if asked.")
+
+
 def add_parser(sub) -> None:
     p = sub.add_parser("blender", help="a run's animation as a Blender scene (best.blend), a still or PNG frames",
-                       description="Import DIR/best.glb into a headless Blender (blender on PATH or $BLENDER), set "
-                                   "the frame rate and the frame range to the whole episode, add a camera that "
-                                   "follows the creature and a sun, save DIR/best.blend, and render a still or a "
-                                   "PNG sequence if asked.")
+                       description=DESCRIPTION)
     p.add_argument("dir", metavar="DIR", type=Path, help="run directory holding best.glb (`animata render DIR`)")
     p.add_argument("--glb", type=Path, metavar="PATH", help="the glTF to import (default DIR/best.glb)")
     p.add_argument("--blend", type=Path, metavar="PATH", help="where to save the scene (default DIR/best.blend)")

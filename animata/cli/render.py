@@ -192,13 +192,11 @@ def video_options(cfg, run_dir: Path | None = None, *, resolution=None, fps=None
 def _check_writable(folder: Path, target: Path) -> None:
     """A product's folder must exist or be creatable, and take a new file (UserError, one line)."""
     from animata.errors import UserError
-    from animata.storage import nearest_existing, probe_writable
+    from animata.storage import nearest_existing, unwritable
     if target.exists() and target.is_dir() != (target == folder):
         raise UserError(f"cannot write {target}: it exists and is {'a directory' if target.is_dir() else 'a file'}")
     near = nearest_existing(folder)
     if not near.is_dir():
         raise UserError(f"cannot write {target}: {near} is not a directory")
-    try:
-        probe_writable(near)
-    except OSError as e:
-        raise UserError(f"cannot write {target}: {near} is not writable ({e.strerror})") from None
+    if (why := unwritable(near)) is not None:
+        raise UserError(f"cannot write {target}: {near} is not writable ({why})")

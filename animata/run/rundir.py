@@ -27,7 +27,7 @@ from animata.config import Config
 from animata.errors import UserError
 from animata.run.lock import LOCK_NAME
 from animata.storage import (CHECKPOINT_JSON, CHECKPOINT_NPZ, NEXT_NPZ, atomic_write, atomic_write_text,
-                             nearest_existing, probe_writable)
+                             nearest_existing, unwritable)
 from animata.world import scenario as scenario_mod
 from animata.world.builder import World
 from animata.world.load import is_scenario_file, load_world, scenario_for
@@ -151,11 +151,9 @@ class RunDir:
             target = nearest_existing(out)
             if not target.is_dir():
                 raise UserError(f"output directory {out} cannot be created: {target} is not a directory")
-        try:
-            probe_writable(target)
-        except OSError as e:
+        if (why := unwritable(target)) is not None:
             where = "" if target == out else f"cannot create files in {target}: "
-            raise UserError(f"output directory {out} is not writable ({where}{e.strerror})") from None
+            raise UserError(f"output directory {out} is not writable ({where}{why})")
 
     def create(self) -> None:
         """Create the directory (UserError, one line, if it cannot be)."""

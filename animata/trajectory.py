@@ -1,6 +1,6 @@
 """A replayed episode: everything the renderers and the gait analysis read.
 
-Produced by `animata.replay` (the same simulation the fitness saw), saved as npz (no pickle).
+Produced by `animata.run.replay` (the same simulation the fitness saw), saved as npz (no pickle).
 Conventions: MuJoCo world frame, Z up, metres, seconds. Body arrays index MuJoCo body ids of
 `model` (body 0 is the world). Creature k's bodies are named "c{k}/<body>"; lights are listed
 in `lights` and appear in the model as sites "light/{j}"; obstacles are bodies "obstacle/{j}".

@@ -8,7 +8,7 @@
     scenario.toml      the scenario file the run used, if given as a file
     checkpoint.json/.npz   everything needed to resume bit for bit (animata.storage)
     run.lock           held by the process writing the run (animata.run.lock)
-    summary.json       the closing summary (animata.summary)
+    summary.json       the closing summary (animata.cli.summary)
     best.mp4, viewer.html, best.glb, plots/   the rendered products (`animata render`)
 
 All writes are atomic (animata.storage).

@@ -7,7 +7,7 @@ import sys
 
 import pytest
 
-from animata import summary
+from animata.cli import summary
 
 
 def animata(*argv, cwd=None):

@@ -85,7 +85,10 @@ def run(args) -> int:
 def render_defaults(run_dir: Path, force: bool = False, progress: bool = True) -> int:
     """What `animata evolve` does at its end: the default products of `animata render DIR`,
     its closing summary left to the caller."""
+    from animata.render import gl
     from animata.run.rundir import RunDir
+
+    gl.setup()
     cfg, _ = RunDir(run_dir).load()
     vopts, _, _ = video_options(cfg)
     paths = default_products(run_dir)

@@ -95,7 +95,6 @@ def _fmt(x: float) -> str:
     return f"{x:.6g}" if math.isfinite(x) else str(x)
 
 
-
 def evolve(cfg: Config, out: Path, resume: bool = False, force: bool = False, progress: bool = True,
            log=print, explicit: dict | None = None, keep_lock: bool = False,
            ray_address: str | None = None) -> RunResult:

@@ -50,6 +50,10 @@ class CMAESSection:
     diagonal: str = "auto"  # auto | true | false
 
 
+# The names of the physics settings (their values live in animata/creature/physics.py SETTINGS).
+PHYSICS_SETTINGS = ("standard", "fast")
+
+
 @dataclass
 class EpisodeSection:
     steps: int = 3000  # Table 5: 3000 steps = 50 s
@@ -218,9 +222,8 @@ def validate(cfg: Config) -> Config:
          f"at 60 Hz), got {cfg.episode.steps}")
     need(cfg.episode.control_hz > 0, f"episode.control_hz must be positive, got {cfg.episode.control_hz}")
     need(cfg.episode.max_speed > 0, f"episode.max_speed must be > 0, got {cfg.episode.max_speed}")
-    from animata.creature.physics import SETTINGS
-    need(cfg.episode.physics in SETTINGS,
-         f"episode.physics must be one of {', '.join(SETTINGS)}, got {cfg.episode.physics!r}")
+    need(cfg.episode.physics in PHYSICS_SETTINGS,
+         f"episode.physics must be one of {', '.join(PHYSICS_SETTINGS)}, got {cfg.episode.physics!r}")
     need(cfg.episode.substeps >= 0, f"episode.substeps must be >= 0, got {cfg.episode.substeps}")
     need(cfg.episode.integrator in ("", "implicitfast", "implicit", "euler", "rk4"),
          f"episode.integrator must be implicitfast, implicit, euler or rk4, got {cfg.episode.integrator!r}")

@@ -50,6 +50,11 @@ def test_half_the_substeps_fails_the_margin(sal):
 
 
 # -- the "fast" setting: Euler x2 with a damped trunk ------------------------------------------
+def test_the_config_names_every_physics_setting():
+    from animata import config as C
+    assert set(C.PHYSICS_SETTINGS) == set(P.SETTINGS) and C.EpisodeSection.physics in P.SETTINGS
+
+
 def test_fast_setting_is_half_the_steps_and_damps_only_the_trunk(sal):
     model, _ = P.ground_scene(sal, setting="fast")
     assert model.opt.timestep == pytest.approx(1 / 120)
@@ -191,7 +196,8 @@ def test_a_run_stored_before_physics_settings_reads_as_standard():
     """config.toml files written before `episode.physics` existed have no such key: they load as
     "standard" (their own physics), and their config hash, which resume checks, is unchanged."""
     from animata import config as C
-    from animata.run import _config_sha, world_for
+    from animata.run.resume import config_sha as _config_sha
+    from animata.world.load import load_world as world_for
     cfg = C.build("quick")
     d = cfg.to_dict()
     del d["episode"]["physics"]

@@ -14,11 +14,30 @@ import re
 import numpy as np
 
 __all__ = ["creature_bodies", "creature_ids", "root_body", "light_list", "light_rgb", "obstacle_bodies",
-           "body_length", "facts", "quat_rotate", "quat_mul", "geom_world_pose", "FAR_LIGHT_M"]
+           "body_length", "facts", "CREATURE_TINTS", "tint_swarm", "quat_rotate", "quat_mul", "geom_world_pose", "FAR_LIGHT_M"]
 
 # A light farther than this from the creature's start is drawn at its direction on the edge of
 # the view (video: a clamped ghost marker + an arrow; plots: an arrow on the border).
 FAR_LIGHT_M = 4.0
+
+
+CREATURE_TINTS = [(0.85, 0.45, 0.15), (0.2, 0.45, 0.9), (0.3, 0.75, 0.3), (0.8, 0.3, 0.7), (0.9, 0.8, 0.2),
+                  (0.2, 0.75, 0.8), (0.6, 0.35, 0.2), (0.55, 0.55, 0.6)]
+
+
+def tint_swarm(m) -> None:
+    """In a world of several creatures, each creature k gets its own colour (creature 0 keeps its own)."""
+    ks = creature_ids(m)
+    if len(ks) < 2:
+        return
+    for k in ks[1:]:
+        rgb = np.array(CREATURE_TINTS[k % len(CREATURE_TINTS)])
+        bodies = set(creature_bodies(m, k))
+        for g in range(m.ngeom):
+            if m.geom_bodyid[g] in bodies:
+                shade = float(np.mean(m.geom_rgba[g, :3])) / 0.6  # keep the file's light/dark parts
+                m.geom_rgba[g, :3] = np.clip(rgb * min(1.3, max(0.6, shade)), 0, 1)
+                m.geom_matid[g] = -1
 
 
 def _name(model, kind: str, i: int) -> str:

@@ -21,6 +21,7 @@ Layout (see docs/render.md):
 """
 from __future__ import annotations
 
+import copy
 import json
 import math
 import re
@@ -29,7 +30,7 @@ from pathlib import Path
 import numpy as np
 import pygltflib as G
 
-from animata.render import creature_ids, facts, light_list
+from animata.render import creature_ids, facts, light_list, tint_swarm
 
 ROOT_ROTATION_XYZW = [-math.sqrt(0.5), 0.0, 0.0, math.sqrt(0.5)]  # -90 deg about X
 
@@ -272,67 +273,90 @@ def _body_matrix(pos, quat_wxyz) -> np.ndarray:
     return M
 
 
-def skin_weights(model, traj, k: int = 0, blend: float | None = None):
-    """The skinned body of creature ``k`` at frame 0: (pos (V, 3) MuJoCo world, nrm, idx, joints (V, 4)
-    as indices into ``creature_bodies``, weights (V, 4) summing to 1, bodies).
+def _local_tracks(traj, body: int, parent: int | None):
+    """(translation (T, 3), rotation xyzw (T, 4)) of ``body`` in its parent body's frame (the world's
+    when ``parent`` is None), from the trajectory's world poses."""
+    from animata.render import quat_mul, quat_rotate
+    p, q = traj.xpos[:, body], traj.xquat[:, body]
+    if parent is None:
+        return p.copy(), continuous_xyzw(q)
+    pq = traj.xquat[:, parent]
+    inv = pq * np.array([1.0, -1.0, -1.0, -1.0])
+    return quat_rotate(inv, p - traj.xpos[:, parent]), continuous_xyzw(quat_mul(inv, q))
 
-    The surface is the union of the creature's geom meshes. A vertex of body b's geoms is bound to
-    b, blended towards the neighbouring body across each joint: within ``blend`` (default 0.06
-    body lengths) of the joint's anchor (the child body's origin) the weight of the body across
-    the joint rises linearly to 0.5 at the anchor, so the two sides meet at 0.5 / 0.5 and the
-    surface bends smoothly; farther away the vertex follows b alone (rigidly)."""
-    from animata.render import body_length, creature_bodies
-    bodies = creature_bodies(model, k)
-    index = {b: i for i, b in enumerate(bodies)}
-    L = body_length(model, traj, k)
-    r = blend if blend is not None else 0.06 * L
-    P, N, I, J, W = [], [], [], [], []
-    base = 0
-    for geom in range(model.ngeom):
-        b = int(model.geom_bodyid[geom])
-        if b not in index or model.geom_group[geom] >= 3:
+
+def skin_colour(model, bodies) -> tuple:
+    """The skinned creature's colour: its first geom's (in a swarm the model is tinted as in the video)."""
+    g0 = next(gg for gg in range(model.ngeom) if int(model.geom_bodyid[gg]) in set(bodies))
+    matid = model.geom_matid[g0]
+    return tuple(model.mat_rgba[matid]) if matid >= 0 else tuple(model.geom_rgba[g0])
+
+
+def _add_skin(b: "_Builder", model, traj, k: int, root: int, times, t_acc, samplers, channels) -> None:
+    """Creature k's continuous skinned body (:mod:`animata.render.skin`): a skeleton of one joint node
+    per body, nested as MuJoCo's body tree under ``mujoco_world`` and animated with local
+    transforms, and a mesh node ``skinned_c{k}`` at the scene root skinned to it (bind pose: the
+    rest pose, vertices in glTF world coordinates)."""
+    from animata.render.skin import creature_skin
+    from animata.render import body_length
+    g = b.g
+    sk = creature_skin(model, k, length_m=body_length(model, traj, k))
+    bodies = sk.bodies
+    inside = set(bodies)
+    bone = {}
+    for body in bodies:  # model order: a parent comes before its children
+        parent = int(model.body_parentid[body])
+        parent = parent if parent in inside else None
+        tr, rot = _local_tracks(traj, body, parent)
+        name = model.body(body).name
+        nid = b.node(name=f"bone_{name}", translation=[float(x) for x in tr[0]], rotation=[float(x) for x in rot[0]],
+                     children=[], extras={"kind": "bone", "bone_of": name, "creature": k})
+        (g.nodes[bone[parent]] if parent is not None else g.nodes[root]).children.append(nid)
+        bone[body] = nid
+        if t_acc is None:
             continue
-        made = geom_mesh(model, geom, 1.0)
-        if made is None:
-            continue
-        p, n, i = drop_degenerate(*made)
-        M = _body_matrix(traj.xpos[0, b], traj.xquat[0, b]) @ _body_matrix(model.geom_pos[geom], model.geom_quat[geom])
-        pw = p @ M[:3, :3].T + M[:3, 3]
-        nw = n @ M[:3, :3].T
-        # neighbours across a joint: the parent (anchor: b's origin), each child (anchor: its origin)
-        nb = []
-        parent = int(model.body_parentid[b])
-        if parent in index:
-            nb.append((index[parent], traj.xpos[0, b]))
-        nb += [(index[c], traj.xpos[0, c]) for c in bodies if int(model.body_parentid[c]) == b]
-        w = np.zeros((len(pw), 1 + len(nb)))
-        for j, (_, anchor) in enumerate(nb):
-            d = np.linalg.norm(pw - anchor, axis=1)
-            w[:, 1 + j] = 0.5 * np.clip(1.0 - d / r, 0.0, 1.0)
-        w[:, 1:] = np.minimum(w[:, 1:], 0.5)
-        over = w[:, 1:].sum(1)
-        scale = np.where(over > 0.5, 0.5 / np.maximum(over, 1e-12), 1.0)
-        w[:, 1:] *= scale[:, None]  # the body itself keeps at least half
-        w[:, 0] = 1.0 - w[:, 1:].sum(1)
-        ids = np.array([index[b]] + [j for j, _ in nb])
-        order = np.argsort(-w, axis=1)[:, :4]
-        top_w = np.take_along_axis(w, order, 1)
-        top_j = ids[order]
-        if top_w.shape[1] < 4:
-            pad = 4 - top_w.shape[1]
-            top_w = np.hstack([top_w, np.zeros((len(pw), pad))])
-            top_j = np.hstack([top_j, np.zeros((len(pw), pad), int)])
-        top_w /= top_w.sum(1, keepdims=True)
-        top_j = np.where(top_w > 0, top_j, 0)  # an unused influence names joint 0 (the validator asks)
-        P.append(pw), N.append(nw), I.append(np.asarray(i) + base), J.append(top_j), W.append(top_w)
-        base += len(pw)
-    return (np.vstack(P), np.vstack(N), np.concatenate(I), np.vstack(J), np.vstack(W), bodies)
+        for path, data, kind, tol in (("translation", tr, "VEC3", 1e-6), ("rotation", rot, "VEC4", 1e-7)):
+            if np.ptp(data, axis=0).max() < tol:
+                setattr(g.nodes[nid], path, [float(x) for x in data.mean(0)] if path == "translation"
+                        else _xyzw([data[0][3], *data[0][:3]]))
+                continue
+            out = b.accessor(np.asarray(data, np.float32), kind)
+            samplers.append(G.AnimationSampler(input=t_acc, output=out, interpolation="LINEAR"))
+            channels.append(G.AnimationChannel(sampler=len(samplers) - 1,
+                                               target=G.AnimationChannelTarget(node=nid, path=path)))
+    # bind pose: the rest pose, as glTF world points (the root turns MuJoCo Z-up into Y-up)
+    Rr = _body_matrix([0, 0, 0], [ROOT_ROTATION_XYZW[3], *ROOT_ROTATION_XYZW[:3]])
+    pos = sk.pos @ Rr[:3, :3].T
+    nrm = sk.nrm @ Rr[:3, :3].T
+    ibm = np.stack([np.linalg.inv(Rr @ _body_matrix(p, q)).T for p, q in zip(sk.bind_xpos, sk.bind_xquat)])
+    mat = b.material(skin_colour(model, bodies))
+    joints = np.where(sk.weights > 0, sk.joints, 0)  # an unused influence names joint 0 (the validator asks)
+    idx_type = np.uint16 if len(pos) < 65535 else np.uint32
+    prim = G.Primitive(attributes=G.Attributes(
+        POSITION=b.accessor(np.asarray(pos, np.float32), "VEC3", ARRAY_BUFFER, minmax=True),
+        NORMAL=b.accessor(np.asarray(nrm / np.linalg.norm(nrm, axis=1, keepdims=True), np.float32), "VEC3",
+                          ARRAY_BUFFER),
+        JOINTS_0=b.accessor(np.asarray(joints, np.uint16), "VEC4", ARRAY_BUFFER),
+        WEIGHTS_0=b.accessor(np.asarray(sk.weights, np.float32), "VEC4", ARRAY_BUFFER)),
+        indices=b.accessor(np.asarray(sk.idx, idx_type), "SCALAR", ELEMENT_ARRAY_BUFFER), material=mat)
+    g.meshes.append(G.Mesh(name=f"skinned_c{k}", primitives=[prim]))
+    g.skins.append(G.Skin(name=f"skeleton_c{k}", joints=[bone[bb] for bb in bodies], skeleton=bone[bodies[0]],
+                          inverseBindMatrices=b.accessor(np.asarray(ibm.reshape(len(bodies), 16), np.float32),
+                                                         "MAT4")))
+    node = b.node(name=f"skinned_c{k}", mesh=len(g.meshes) - 1, skin=len(g.skins) - 1,
+                  extras={"kind": "skinned", "creature": k, "tube_vertices": int(sk.tube_vertices),
+                          "note": "one continuous mesh skinned to the bone_* nodes (one per body); bind pose = "
+                                  "the rest pose (qpos0); vertices in glTF world coordinates"})
+    g.scenes[0].nodes.append(node)
 
 
 def build_gltf(model, traj, skin: bool = False) -> G.GLTF2:
     """The glTF document (binary blob attached) for ``traj`` in ``model``'s world. With ``skin``
-    also a skinned mesh of creature 0 (:func:`skin_weights`), a root node ``skinned_creature`` whose
-    skin's joints are the creature's body nodes (the same animated nodes as the rigid geoms)."""
+    also, for every creature k, one continuous skinned mesh ``skinned_c{k}`` and its skeleton
+    ``skeleton_c{k}`` (:func:`_add_skin`; the rigid geom nodes stay)."""
+    if len(creature_ids(model)) > 1:  # a swarm: each creature in its own colour, as in the video
+        model = copy.copy(model)
+        tint_swarm(model)
     b = _Builder()
     g = b.g
     T = len(traj.time)
@@ -415,29 +439,11 @@ def build_gltf(model, traj, skin: bool = False) -> G.GLTF2:
                              "role": "destination" if L["brightness"] > 0 else "obstacle"})
         g.nodes[root].children.append(nid)
 
-    if skin and creature_ids(model):
-        pos, nrm, idx, joints, weights, bodies = skin_weights(model, traj, creature_ids(model)[0])
-        g0 = next(gg for gg in range(model.ngeom) if int(model.geom_bodyid[gg]) in set(bodies))
-        matid = model.geom_matid[g0]
-        mat = b.material(model.mat_rgba[matid].copy() if matid >= 0 else model.geom_rgba[g0])
-        ibm = np.stack([np.linalg.inv(_body_matrix(traj.xpos[0, bb], traj.xquat[0, bb])).T for bb in bodies])
-        prim = G.Primitive(attributes=G.Attributes(
-            POSITION=b.accessor(np.asarray(pos, np.float32), "VEC3", ARRAY_BUFFER, minmax=True),
-            NORMAL=b.accessor(np.asarray(nrm / np.linalg.norm(nrm, axis=1, keepdims=True), np.float32), "VEC3",
-                              ARRAY_BUFFER),
-            JOINTS_0=b.accessor(np.asarray(joints, np.uint16), "VEC4", ARRAY_BUFFER),
-            WEIGHTS_0=b.accessor(np.asarray(weights, np.float32), "VEC4", ARRAY_BUFFER)),
-            indices=b.accessor(np.asarray(idx, np.uint32), "SCALAR", ELEMENT_ARRAY_BUFFER), material=mat)
-        g.meshes.append(G.Mesh(name="skinned_creature", primitives=[prim]))
-        g.skins = [G.Skin(name="creature_skeleton", joints=[body_nodes[bb] for bb in bodies],
-                          inverseBindMatrices=b.accessor(np.asarray(ibm.reshape(len(bodies), 16), np.float32),
-                                                         "MAT4"))]
-        sk = b.node(name="skinned_creature", mesh=len(g.meshes) - 1, skin=0,
-                    extras={"kind": "skinned", "note": "one mesh skinned to the creature's body nodes (joints); "
-                            "bind pose = frame 0; vertices in glTF world coordinates"})
-        g.scenes[0].nodes.append(sk)
-        # the bind pose's vertices are MuJoCo world points: the joints' global transforms include
-        # the root's Z-up -> Y-up rotation, so the skinned result lands in glTF world coordinates
+    if skin:
+        for k in creature_ids(model):
+            _add_skin(b, model, traj, k, root, times if T > 1 else None, t_acc, samplers, channels)
+        if channels and not g.animations:
+            g.animations = [G.Animation(name="trajectory", samplers=samplers, channels=channels)]
 
     water_z = traj.meta.get("water_surface_z")
     if water_z is not None:

@@ -30,6 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from animata.render import FAR_LIGHT_M, creature_bodies, creature_ids, facts, light_list, root_body
+from animata.render import tint_swarm as _tint_swarm
 from animata.render import gl
 
 
@@ -242,25 +243,6 @@ def camera_path(m, traj, L: float, kind: str, idx: np.ndarray) -> tuple[np.ndarr
     if kind == "orbit":
         return look, np.full(n, dist), az + ORBIT_DEG_S * t, np.full(n, el)
     return look, np.full(n, dist), np.full(n, az), np.full(n, el)
-
-
-CREATURE_TINTS = [(0.85, 0.45, 0.15), (0.2, 0.45, 0.9), (0.3, 0.75, 0.3), (0.8, 0.3, 0.7), (0.9, 0.8, 0.2),
-                  (0.2, 0.75, 0.8), (0.6, 0.35, 0.2), (0.55, 0.55, 0.6)]
-
-
-def _tint_swarm(m) -> None:
-    """In a world of several creatures, each creature k gets its own colour (creature 0 keeps its own)."""
-    ks = creature_ids(m)
-    if len(ks) < 2:
-        return
-    for k in ks[1:]:
-        rgb = np.array(CREATURE_TINTS[k % len(CREATURE_TINTS)])
-        bodies = set(creature_bodies(m, k))
-        for g in range(m.ngeom):
-            if m.geom_bodyid[g] in bodies:
-                shade = float(np.mean(m.geom_rgba[g, :3])) / 0.6  # keep the file's light/dark parts
-                m.geom_rgba[g, :3] = np.clip(rgb * min(1.3, max(0.6, shade)), 0, 1)
-                m.geom_matid[g] = -1
 
 
 def _title(frame: np.ndarray, lines: list[str], font, alpha: float) -> np.ndarray:

@@ -19,9 +19,12 @@ def add_parser(sub) -> None:
     p.add_argument("--gltf", type=Path, metavar="PATH", help=f"glTF binary path (default DIR/{DEFAULTS['gltf']})")
     p.add_argument("--plots", type=Path, metavar="DIR", help=f"plots folder (default DIR/{DEFAULTS['plots']})")
     p.add_argument("--no-video", action="store_true", help="skip the video (the slowest product)")
-    p.add_argument("--skin", action="store_true",
-                   help="the glTF also holds one skinned mesh of the creature (a joint per body, weights "
-                        "blended across each joint) beside the rigid geom nodes")
+    sk = p.add_mutually_exclusive_group()
+    sk.add_argument("--skin", dest="skin", action="store_const", const=True, default=True,
+                    help="the glTF and the viewer also hold each creature's continuous skinned body (a joint per "
+                         "body, weights blended across each joint) beside the rigid geom nodes (the default)")
+    sk.add_argument("--no-skin", dest="skin", action="store_const", const=False,
+                    help="rigid geom nodes only (a smaller glTF)")
     v = p.add_argument_group("video (and PNG sequence) options")
     v.add_argument("--resolution", metavar="WxH", default=None,
                    help="frame size in pixels, even numbers (default 1280x720, or $ANIMATA_RESOLUTION; "
@@ -35,7 +38,8 @@ def add_parser(sub) -> None:
     v.add_argument("--duration", metavar="S", help="replay S seconds (instead of --steps)")
     v.add_argument("--patterns", metavar="all|K,K,...",
                    help="the video shows these start patterns one after the other, each opening with its "
-                        "title (default: --pattern only); the other products show --pattern")
+                        "title (default: --pattern only), and the viewer offers them (default: every pattern); "
+                        "glTF and plots show --pattern")
     v.add_argument("--samples", metavar="N", default="4",
                    help="multisample anti-aliasing samples per pixel (default 4, 0 off)")
     sh = v.add_mutually_exclusive_group()
@@ -104,9 +108,19 @@ def run(args) -> int:
     lock = rundir_lock.acquire(run_dir)
     try:
         model, traj = replay_run(run_dir, args.pattern, steps)
-        trajs = None
+        replays = {args.pattern: (model, traj)}
+
+        def replay(k):
+            if k not in replays:
+                replays[k] = replay_run(run_dir, k, steps)
+            return replays[k]
+        trajs = viewer = None
         if patterns and paths["video"] is not None or patterns and frames_dir is not None:
-            trajs = [traj if k == args.pattern else replay_run(run_dir, k, steps)[1] for k in patterns]
+            trajs = [replay(k)[1] for k in patterns]
+        if paths["html"] is not None:  # the viewer switches between patterns: each one replayed
+            from animata.run import scenario_for
+            offered = patterns or list(range(len(scenario_for(cfg, run_dir).patterns)))
+            viewer = [replay(k) for k in sorted(set(offered) | {args.pattern})]
         if traj.meta.get("unstable"):
             import sys
             print(f"animata: warning: the replay of {run_dir} is unstable (MuJoCo warned, or the genome is not "
@@ -114,7 +128,7 @@ def run(args) -> int:
         res = render_products(model, traj, run_dir, video=paths["video"], html=paths["html"], gltf=paths["gltf"],
                               plots=paths["plots"], history_csv=history if history.is_file() else None,
                               progress=live, video_options=vopts, video_trajs=trajs,
-                              skin=bool(getattr(args, "skin", False)))
+                              skin=bool(getattr(args, "skin", True)), viewer_patterns=viewer)
     finally:
         rundir_lock.release(lock)
     failed = [k for k, v in res.items() if isinstance(v, str) and v.startswith("error:")]
@@ -222,6 +236,6 @@ def render_run(run_dir: Path, pattern: int = 0, force: bool = False, progress: b
     args = argparse.Namespace(dir=Path(run_dir), pattern=pattern, video=None, html=None, gltf=None, plots=None,
                               no_video=False, force=force, quiet=not progress, resolution=None, fps=None,
                               camera="follow", steps=None, duration=None, patterns=None, samples="4",
-                              shadows=None, frames=None, skin=False,
+                              shadows=None, frames=None, skin=True,
                               summary=summary)
     return run(args)

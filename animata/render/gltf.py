@@ -331,14 +331,13 @@ def _add_skin(b: "_Builder", model, traj, k: int, root: int, times, t_acc, sampl
     ibm = np.stack([np.linalg.inv(Rr @ _body_matrix(p, q)).T for p, q in zip(sk.bind_xpos, sk.bind_xquat)])
     mat = b.material(skin_colour(model, bodies))
     joints = np.where(sk.weights > 0, sk.joints, 0)  # an unused influence names joint 0 (the validator asks)
-    idx_type = np.uint16 if len(pos) < 65535 else np.uint32
     prim = G.Primitive(attributes=G.Attributes(
         POSITION=b.accessor(np.asarray(pos, np.float32), "VEC3", ARRAY_BUFFER, minmax=True),
         NORMAL=b.accessor(np.asarray(nrm / np.linalg.norm(nrm, axis=1, keepdims=True), np.float32), "VEC3",
                           ARRAY_BUFFER),
         JOINTS_0=b.accessor(np.asarray(joints, np.uint16), "VEC4", ARRAY_BUFFER),
         WEIGHTS_0=b.accessor(np.asarray(sk.weights, np.float32), "VEC4", ARRAY_BUFFER)),
-        indices=b.accessor(np.asarray(sk.idx, idx_type), "SCALAR", ELEMENT_ARRAY_BUFFER), material=mat)
+        indices=b.accessor(np.asarray(sk.idx, np.uint32), "SCALAR", ELEMENT_ARRAY_BUFFER), material=mat)
     g.meshes.append(G.Mesh(name=f"skinned_c{k}", primitives=[prim]))
     g.skins.append(G.Skin(name=f"skeleton_c{k}", joints=[bone[bb] for bb in bodies], skeleton=bone[bodies[0]],
                           inverseBindMatrices=b.accessor(np.asarray(ibm.reshape(len(bodies), 16), np.float32),

@@ -3,8 +3,11 @@
 The bundle is built from ``animata/render/viewer`` (``npm ci && npm run build`` there, which the
 project's Makefile runs) into ``animata/render/viewer/dist/viewer.js``. The page opens from
 ``file://`` with no network: play/pause, timeline, speed, orbit camera and follow camera, a facts
-panel. ``window.animata`` exposes ``ready``, ``duration``, ``setTime(t)``, ``play()``,
-``pause()`` and ``bodyWorldPosition(name)`` (MuJoCo Z-up world coordinates) for tests.
+panel, a start-pattern selector (one glb per pattern, switched without reloading), a creature
+selector in a swarm, skinned or rigid bodies. ``window.animata`` exposes ``ready``,
+``duration``, ``setTime(t)``, ``play()``, ``pause()``, ``selectPattern(i)``,
+``selectCreature(k)``, ``setBody(kind)``, ``bodyWorldPosition(name)`` and
+``skinnedVertex(k, i)`` (MuJoCo Z-up world coordinates) for tests (docs/render.md).
 """
 from __future__ import annotations
 
@@ -12,6 +15,8 @@ import base64
 import html as _html
 import json
 from pathlib import Path
+
+import numpy as np
 
 from animata.render import FAR_LIGHT_M, creature_ids, facts, light_list, root_body
 
@@ -45,20 +50,48 @@ canvas { display: block; }
   align-items: center; background: rgba(20, 28, 36, .78); color: #eef; padding: 6px 10px; border-radius: 6px; }
 #controls #scrub { flex: 1; }
 #controls button, #controls select { font: inherit; }
+#controls label { white-space: nowrap; }
 #time { font-variant-numeric: tabular-nums; min-width: 110px; }
 """
 
 
-def viewer_html(model, traj, glb: bytes, title: str | None = None) -> str:
-    """The page as a string (raises ViewerNotBuilt when the bundle is missing)."""
-    js = bundle_js()
+def scene_entry(model, traj, glb: bytes) -> dict:
+    """What the viewer needs of one pattern's replay: its glb, facts, lights and creatures."""
+    from animata.analysis import metrics
+    from animata.render import CREATURE_TINTS, body_length
+
     info = facts(model, traj)
     lights = [{"name": L["name"], "pos": [float(x) for x in L["pos"]], "brightness": L["brightness"],
                "rgb": list(L["rgb"])} for L in light_list(model, traj)]
     ks = creature_ids(model)
-    data = {"glb": base64.b64encode(glb).decode("ascii"), "facts": info, "lights": lights,
-            "follow": model.body(root_body(model, ks[0])).name if ks else None, "far_light_m": FAR_LIGHT_M,
+    creatures = []
+    for k in ks:
+        same = k == 0 or traj.meta.get("creature_length_m")  # a swarm: copies of one creature file
+        L = info["body_length_m"] if same and info.get("body_length_m") else body_length(model, traj, k)
+        h = metrics.headline(model, traj, k, length_m=float(L))
+        speed = h["speed_bl_s"] if np.isfinite(h["speed_bl_s"]) else None
+        creatures.append({"k": k, "root": model.body(root_body(model, k)).name,
+                          "rgb": list(CREATURE_TINTS[k % len(CREATURE_TINTS)]),
+                          "speed_bl_s": None if speed is None else round(float(speed), 4),
+                          "distance_m": round(float(h["net_displacement_m"]), 4)})
+    pat = traj.meta.get("pattern")
+    name = traj.meta.get("pattern_name")
+    label = "pattern" if pat is None else f"pattern {pat}" + (f" ({name})" if name not in (None, "", str(pat)) else "")
+    return {"label": label, "pattern": pat, "glb": base64.b64encode(glb).decode("ascii"), "facts": info,
+            "lights": lights, "creatures": creatures,
+            "follow": model.body(root_body(model, ks[0])).name if ks else None,
             "water_surface_z": traj.meta.get("water_surface_z")}
+
+
+def viewer_html(model, traj, glb: bytes, title: str | None = None, scenes: list[dict] | None = None,
+                initial: int = 0) -> str:
+    """The page as a string (raises ViewerNotBuilt when the bundle is missing). ``scenes``: every
+    pattern's :func:`scene_entry` (default: the one of ``traj``), ``initial`` the one shown first."""
+    js = bundle_js()
+    if scenes is None:
+        scenes, initial = [scene_entry(model, traj, glb)], 0
+    info = scenes[initial]["facts"]
+    data = {"scenes": scenes, "initial": initial, "facts": info, "far_light_m": FAR_LIGHT_M}
     payload = json.dumps(data, default=lambda o: o.tolist() if hasattr(o, "tolist") else str(o))
     payload = payload.replace("</", "<\\/")
     title = title or "animata: " + " / ".join(str(info[k]) for k in ("scenario", "generation") if k in info)
@@ -69,15 +102,30 @@ def viewer_html(model, traj, glb: bytes, title: str | None = None) -> str:
             f"<script>{js}</script>\n</body>\n</html>\n")
 
 
-def write_html(model, traj, path: str | Path, glb: bytes | None = None) -> dict:
-    """Write the viewer to ``path``; ``glb`` defaults to a fresh :func:`animata.render.gltf.glb_bytes`."""
-    if glb is None:
-        from animata.render.gltf import glb_bytes
+def write_html(model, traj, path: str | Path, glb: bytes | None = None, patterns: list | None = None,
+               skin: bool = False) -> dict:
+    """Write the viewer to ``path``; ``glb`` defaults to a fresh :func:`animata.render.gltf.glb_bytes`.
 
-        glb = glb_bytes(model, traj)
-    text = viewer_html(model, traj, glb)
+    ``patterns``: [(model, traj), ...] of every start pattern the viewer offers (one of them may be
+    ``traj`` itself, which is shown first and uses ``glb``); each gets its own glb (``skin``)."""
+    from animata.render.gltf import glb_bytes
+    if glb is None:
+        glb = glb_bytes(model, traj, skin=skin)
+    scenes, initial = None, 0
+    if patterns:
+        scenes = []
+        for m, tr in patterns:
+            if tr is traj:
+                initial = len(scenes)
+                scenes.append(scene_entry(model, traj, glb))
+            else:
+                scenes.append(scene_entry(m, tr, glb_bytes(m, tr, skin=skin)))
+        if not any(tr is traj for _, tr in patterns):
+            initial = len(scenes)
+            scenes.append(scene_entry(model, traj, glb))
+    text = viewer_html(model, traj, glb, scenes=scenes, initial=initial)
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     from animata.storage import atomic_write
     atomic_write(path, text.encode("utf-8"))
-    return {"path": str(path), "bytes": len(text.encode("utf-8"))}
+    return {"path": str(path), "bytes": len(text.encode("utf-8")), "patterns": len(scenes or [1])}

@@ -23,7 +23,7 @@ def _resolve(p: Path | str | None, out_dir: Path) -> Path | None:
 def render_products(model, traj, out_dir: Path, *, video: Path | None, html: Path | None, gltf: Path | None,
                     plots: Path | None, history_csv: Path | None, progress: bool = True,
                     video_options: dict | None = None, video_trajs: list | None = None,
-                    skin: bool = False) -> dict:
+                    skin: bool = False, viewer_patterns: list | None = None) -> dict:
     """Write each product whose path is not None; relative paths are taken inside ``out_dir``.
 
     Returns ``{product: path}`` for every requested product, where a product that could not be
@@ -35,7 +35,9 @@ def render_products(model, traj, out_dir: Path, *, video: Path | None, html: Pat
     are under ``"seconds"``. ``video_options`` go to :func:`animata.render.video.render_video`
     (width, height, fps, camera, samples, shadows, frames_dir); ``video_trajs``: the video shows
     these trajectories one after the other (``--patterns all``) instead of ``traj``. ``skin``:
-    the glTF (and the viewer's copy) also holds the skinned creature. With
+    the glTF (and the viewer's copy) also holds the skinned creatures. ``viewer_patterns``:
+    [(model, traj), ...] of every start pattern the viewer offers (``traj`` among them, shown
+    first); None: the viewer shows ``traj`` alone. With
     ``video`` None and a ``frames_dir`` option only the PNG sequence is written.
     """
     out_dir = Path(out_dir)
@@ -75,7 +77,7 @@ def render_products(model, traj, out_dir: Path, *, video: Path | None, html: Pat
         def make_html() -> str:
             if "bytes" not in glb:
                 raise RuntimeError(f"no glTF to embed ({out.get('gltf', 'not built')})")
-            return write_html(model, traj, html, glb=glb["bytes"])["path"]
+            return write_html(model, traj, html, glb=glb["bytes"], patterns=viewer_patterns, skin=skin)["path"]
 
         attempt("html", make_html)
     if plots is not None:

@@ -81,3 +81,40 @@ def test_without_blender_one_line_says_how_to_get_it(run, tmp_path):
     assert len(lines) == 1, p.stderr
     assert "apt-get install blender" in lines[0] and "blender.org" in lines[0]
     assert not (tmp_path / "best.blend").exists()
+
+
+def test_the_skinned_glb_imports_with_an_armature_that_deforms_the_body(run):
+    """The continuous skinned body in the real Blender: one armature with a bone per body, the mesh
+    bound to it (vertex groups), and as Blender deforms it at three frames a vertex lies within
+    1 mm of where MuJoCo's trajectory puts each body's rigid middle; the still is not blank."""
+    from animata.render import creature_bodies
+    from animata.render.blender import run_blender
+    from animata.render.gltf import write_glb
+    from test_render_gltf_skin import expected_position, rigid_probe_vertices, skinned_points
+    out, model, traj = run
+    glb = out / "skinned.glb"
+    write_glb(model, traj, glb, skin=True)
+    bodies = creature_bodies(model, 0)
+    T = len(traj.time)
+    frames = [T // 4, T // 2, T - 1]
+    probes = rigid_probe_vertices(model, glb, 0)
+    bind = skinned_points(glb, 0, [])[0]
+    points = [{"creature": 0, "frame": f, "point": expected_position(model, traj, b, f, bind[v]), "body": b}
+              for f in frames for b, v in probes.items()]
+    rep = run_blender(glb, blend=out / "skinned.blend", still=out / "skinned.png", skin_probe=points, timeout=300)
+    assert list(rep["armatures"].values()) == [len(bodies)]
+    sk = rep["skinned"]["0"]
+    assert sk["armature"] in rep["armatures"] and sk["vertex_groups"] == len(bodies)
+    assert sk["vertices"] > 1000
+    assert rep["rigid_hidden"] >= len(bodies)  # the rigid geoms are kept, hidden, under the skin
+    assert len(rep["skin_probe"]) == len(points) and len(probes) == len(bodies)
+    worst = max(p["nearest_m"] for p in rep["skin_probe"])
+    assert worst < 1e-3, [(model.body(q["body"]).name, q["frame"], p["nearest_m"])
+                          for q, p in zip(points, rep["skin_probe"]) if p["nearest_m"] >= 1e-3]
+    # the creature moved between the probed frames (the check is not met by a body standing still)
+    assert np.linalg.norm(traj.xpos[frames[-1], bodies[0]] - traj.xpos[frames[0], bodies[0]]) > 0.01
+    from PIL import Image
+    img = np.asarray(Image.open(out / "skinned.png").convert("RGB"), float)
+    assert img.shape == (480, 640, 3)
+    body = np.linalg.norm(img - img[5, 5], axis=-1) > 40  # pixels unlike the background corner
+    assert img.std(axis=(0, 1)).max() > 5.0 and body.sum() > 500, body.sum()

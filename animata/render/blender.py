@@ -67,7 +67,8 @@ def glb_summary(glb: Path) -> dict:
         anim = g.animations[0]
         for ch in anim.channels:
             n = g.nodes[ch.target.node]
-            if ch.target.path != "translation" or not (n.extras or {}).get("creature") == 0:
+            ex_n = n.extras or {}
+            if ch.target.path != "translation" or ex_n.get("kind") != "creature" or ex_n.get("creature") != 0:
                 continue
             s = anim.samplers[ch.sampler]
             times = _accessor(g, blob, s.input).astype(float)
@@ -115,9 +116,13 @@ def camera_offset(summary: dict, fov_deg: float = 45.0) -> list[float]:
 
 def run_blender(glb: Path, *, blend: Path | None = None, still: Path | None = None, still_frame: int | None = None,
                 frames_dir: Path | None = None, frame_step: int = 1, size=(640, 480), engine: str = "workbench",
-                probe_frames: list[int] | None = None, timeout: float | None = None) -> dict:
+                probe_frames: list[int] | None = None, skin_probe: list[dict] | None = None,
+                timeout: float | None = None) -> dict:
     """Run Blender headless on ``glb``; returns the scene script's report (fps, frame range, keyframe
-    range, object and action counts, the root's world position at ``probe_frames``, written paths)."""
+    range, object and action counts, the root's world position at ``probe_frames``, the armatures
+    and skinned meshes, written paths). ``skin_probe``: [{creature, frame, point}, ...] points
+    (MuJoCo = Blender world coordinates); the report gives, for each, the distance to the nearest
+    vertex of that creature's skinned mesh as Blender deforms it at that frame."""
     exe = find_blender()
     glb = Path(glb).resolve()
     s = glb_summary(glb)
@@ -128,6 +133,9 @@ def run_blender(glb: Path, *, blend: Path | None = None, still: Path | None = No
                "size": [int(size[0]), int(size[1])], "probe_body": s["root"],
                "probe_frames": probe_frames if probe_frames is not None else [0, last // 2, last],
                "report": str(Path(tmp) / "report.json")}
+        if skin_probe:
+            job["skin_probe"] = [{"creature": int(p["creature"]), "frame": int(p["frame"]),
+                                  "point": [float(x) for x in p["point"]]} for p in skin_probe]
         if blend is not None:
             job["blend"] = str(Path(blend).resolve())
         if still is not None:

@@ -10,6 +10,8 @@ and ``bpy``, and reads everything from the job file that :mod:`animata.render.bl
 * ``blend`` (save the scene there), ``still`` + ``still_frame``, ``frames_dir`` + ``frame_step``,
   ``size`` [w, h], ``engine`` (BLENDER_WORKBENCH, BLENDER_EEVEE, CYCLES);
 * ``probe_body`` + ``probe_frames``: report that object's world position at those frames;
+* ``skin_probe``: [{creature, frame, point}]: report the distance from each point to the nearest
+  vertex of that creature's skinned mesh, deformed by its armature at that frame;
 * ``report``: where to write what was done (JSON).
 
 Debian's Blender 3.4.1 needs two workarounds (docs/render.md): its glTF importer imports numpy,
@@ -108,6 +110,23 @@ def main(job_path: str) -> None:
         bsdf = mat.node_tree.nodes.get("Principled BSDF") if mat.use_nodes and mat.node_tree else None
         if bsdf is not None:
             mat.diffuse_color = tuple(bsdf.inputs["Base Color"].default_value)
+    # skinned creatures (glTF nodes skinned_c{k}, kind "skinned"): the importer makes an armature
+    # of each skeleton; their rigid geoms stay in the file but are hidden, so the still shows the
+    # continuous body (unhide the objects of the collection "animata_rigid" to see them)
+    skinned = {int(o["creature"]): o for o in bpy.data.objects
+               if o.type == "MESH" and o.get("kind") == "skinned" and "creature" in o}
+    hidden = 0
+    if skinned:
+        coll = bpy.data.collections.new("animata_rigid")
+        sc.collection.children.link(coll)
+        for o in bpy.data.objects:
+            p = o.parent
+            if o.type == "MESH" and "mujoco_geom" in o and p is not None and p.get("kind") == "creature" \
+                    and int(p.get("creature", -1)) in skinned:
+                o.hide_render = True
+                o.hide_set(True)
+                coll.objects.link(o)
+                hidden += 1
     sc.render.engine = job.get("engine", "BLENDER_WORKBENCH")
     if sc.render.engine == "BLENDER_WORKBENCH":
         sh = sc.display.shading
@@ -130,6 +149,33 @@ def main(job_path: str) -> None:
               "objects": len(bpy.data.objects), "actions": len(bpy.data.actions),
               "keys_per_action": max((len(fc.keyframe_points) for a in bpy.data.actions for fc in a.fcurves),
                                      default=0)}
+    report["armatures"] = {o.name: len(o.data.bones) for o in bpy.data.objects if o.type == "ARMATURE"}
+    report["skinned"] = {str(k): {"object": o.name, "vertices": len(o.data.vertices),
+                                  "armature": next((m.object.name for m in o.modifiers
+                                                    if m.type == "ARMATURE" and m.object), None),
+                                  "vertex_groups": len(o.vertex_groups)} for k, o in skinned.items()}
+    report["rigid_hidden"] = hidden
+    if job.get("skin_probe"):
+        dg = bpy.context.evaluated_depsgraph_get()
+        report["skin_probe"] = []
+        for p in job["skin_probe"]:
+            o = skinned.get(int(p["creature"]))
+            if o is None:
+                report["skin_probe"].append(None)
+                continue
+            sc.frame_set(int(p["frame"]))
+            dg = bpy.context.evaluated_depsgraph_get()
+            ev = o.evaluated_get(dg)
+            me = ev.to_mesh()
+            co = numpy.empty(len(me.vertices) * 3)
+            me.vertices.foreach_get("co", co)
+            co = co.reshape(-1, 3)
+            M = numpy.array(ev.matrix_world)
+            w = co @ M[:3, :3].T + M[:3, 3]
+            ev.to_mesh_clear()
+            d = numpy.linalg.norm(w - numpy.array(p["point"]), axis=1)
+            report["skin_probe"].append({"creature": int(p["creature"]), "frame": int(p["frame"]),
+                                         "nearest_m": float(d.min())})
     probe = job.get("probe_body")
     if probe:
         obj = next((o for o in bpy.data.objects if o.get("mujoco_body") == probe), None)

@@ -220,8 +220,8 @@ def camera_path(m, traj, L: float, kind: str, idx: np.ndarray) -> tuple[np.ndarr
     """Per shown frame: lookat (N, 3), distance, azimuth and elevation (N,) of camera ``kind``.
 
     follow: :func:`follow_camera`. fixed: one pose for the whole take, looking at the middle of
-    the path's bounding box from the follow camera's direction, far enough that the whole path
-    (plus the creature's reach) stays in view. top: straight down onto the follow point
+    the path's bounding box (in a swarm: every creature's) from the follow camera's direction,
+    far enough that the whole path (plus the creature's reach) stays in view. top: straight down onto the follow point
     (elevation -89.9 deg), x to the right. orbit: the follow camera turning ``ORBIT_DEG_S``
     around the creature.
     """
@@ -232,7 +232,9 @@ def camera_path(m, traj, L: float, kind: str, idx: np.ndarray) -> tuple[np.ndarr
     n = len(idx)
     t = traj.time[idx] - traj.time[0]
     if kind == "fixed":
-        lo, hi = look.min(axis=0), look.max(axis=0)
+        # the whole path, of every creature in a swarm
+        pts = np.vstack([look] + [traj.xpos[idx][:, creature_bodies(m, k)].reshape(-1, 3) for k in creature_ids(m)[1:]])
+        lo, hi = pts.min(axis=0), pts.max(axis=0)
         centre = (lo + hi) / 2
         half_fov = math.radians(float(m.vis.global_.fovy)) / 2
         span = float(np.linalg.norm(hi - lo)) / 2
@@ -302,6 +304,9 @@ def _render_in_process(model, trajs, path: Path | None, opts: dict, progress: bo
     if m.nlight == 0:  # the world defines no light: a brighter headlight plus a sun (below)
         m.vis.headlight.diffuse[:] = 0.45
         m.vis.headlight.ambient[:] = 0.25
+    if o.get("camera") == "top":  # looking straight down the headlight mirrors off the floor: no glare
+        m.vis.headlight.specular[:] = 0.0
+        m.vis.headlight.diffuse[:] = np.minimum(m.vis.headlight.diffuse, 0.3)
     font = _font(max(11, height // 36))
     title_font = _font(max(14, height // 14))
     segs = []

@@ -23,9 +23,12 @@ def add_parser(sub) -> None:
     p.add_argument("--gltf", type=Path, metavar="PATH", help=f"glTF binary path (default DIR/{DEFAULTS['gltf']})")
     p.add_argument("--plots", type=Path, metavar="DIR", help=f"plots folder (default DIR/{DEFAULTS['plots']})")
     p.add_argument("--no-video", action="store_true", help="skip the video (the slowest product)")
-    p.add_argument("--skin", action="store_true",
-                   help="the glTF also holds one skinned mesh of the creature (a joint per body, weights "
-                        "blended across each joint) beside the rigid geom nodes")
+    sk = p.add_mutually_exclusive_group()
+    sk.add_argument("--skin", dest="skin", action="store_const", const=True, default=True,
+                    help="the glTF and the viewer also hold each creature's continuous skinned body (a joint per "
+                         "body, weights blended across each joint) beside the rigid geom nodes (the default)")
+    sk.add_argument("--no-skin", dest="skin", action="store_const", const=False,
+                    help="rigid geom nodes only (a smaller glTF)")
     v = p.add_argument_group("video (and PNG sequence) options")
     v.add_argument("--resolution", metavar="WxH", default=None,
                    help="frame size in pixels, even numbers (default 1280x720, or $ANIMATA_RESOLUTION; "
@@ -39,7 +42,8 @@ def add_parser(sub) -> None:
     v.add_argument("--duration", metavar="S", help="replay S seconds (instead of --steps)")
     v.add_argument("--patterns", metavar="all|K,K,...",
                    help="the video shows these start patterns one after the other, each opening with its "
-                        "title (default: --pattern only); the other products show --pattern")
+                        "title (default: --pattern only), and the viewer offers them (default: every pattern); "
+                        "glTF and plots show --pattern")
     v.add_argument("--samples", metavar="N", default="4",
                    help="multisample anti-aliasing samples per pixel (default 4, 0 off)")
     sh = v.add_mutually_exclusive_group()
@@ -79,7 +83,7 @@ def run(args) -> int:
             raise UserError(f"refusing to overwrite {frames_dir} (use --force)")
         vopts["frames_dir"] = frames_dir
     return _render(run_dir, paths, args.pattern, steps, patterns, vopts, args.force, not args.quiet,
-                   bool(getattr(args, "skin", False)), summary=True)
+                   bool(getattr(args, "skin", True)), summary=True)
 
 
 def render_defaults(run_dir: Path, force: bool = False, progress: bool = True) -> int:
@@ -93,7 +97,7 @@ def render_defaults(run_dir: Path, force: bool = False, progress: bool = True) -
     vopts, _, _ = video_options(cfg)
     paths = default_products(run_dir)
     _check_products(paths)
-    return _render(Path(run_dir), paths, 0, None, None, vopts, force, progress, False,
+    return _render(Path(run_dir), paths, 0, None, None, vopts, force, progress, True,
                    summary=False)
 
 

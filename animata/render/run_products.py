@@ -23,13 +23,15 @@ def default_products(run_dir: Path) -> dict[str, Path]:
 
 def render_run(run_dir: Path, products: dict[str, Path | None], pattern: int = 0, *, steps: int | None = None,
                patterns: list[int] | None = None, video_options: dict | None = None, force: bool = False,
-               progress: bool = True, skin: bool = False, log=print,
+               progress: bool = True, skin: bool = True, log=print,
                warn=lambda s: print(s, file=sys.stderr, flush=True)) -> dict:
     """Write the products whose path is not None ({"video", "html", "gltf", "plots"} -> path).
 
     steps: replay length (default the run's episode); patterns: the video shows these start
     patterns one after the other; video_options: animata.render.video.render_video's (a
-    "frames_dir" there writes the PNG sequence too). Without force a product already complete is
+    "frames_dir" there writes the PNG sequence too); the viewer offers `patterns` (default: every
+    start pattern of the run) and `pattern`, each replayed; skin: the glTF and the viewer carry each
+    creature's continuous skinned body beside the rigid nodes. Without force a product already complete is
     kept (said with `log`) and, when all are, UserError. Returns render_products' result."""
     run = RunDir(run_dir)
     cfg, _ = run.load()
@@ -57,15 +59,24 @@ def render_run(run_dir: Path, products: dict[str, Path | None], pattern: int = 0
     lock = rundir_lock.acquire(run.path)
     try:
         model, traj = replay_run(run.path, pattern, steps)
-        trajs = None
+        replays = {pattern: (model, traj)}
+
+        def replay(k):
+            if k not in replays:
+                replays[k] = replay_run(run.path, k, steps)
+            return replays[k]
+        trajs = viewer = None
         if patterns and (paths.get("video") is not None or frames_dir is not None):
-            trajs = [traj if k == pattern else replay_run(run.path, k, steps)[1] for k in patterns]
+            trajs = [replay(k)[1] for k in patterns]
+        if paths.get("html") is not None:  # the viewer switches between patterns: each one replayed
+            offered = patterns or list(range(len(run.scenario(cfg).patterns)))
+            viewer = [replay(k) for k in sorted(set(offered) | {pattern})]
         if traj.meta.get("unstable"):
             warn(f"animata: warning: the replay of {run.path} is unstable (MuJoCo warned, or the genome is not "
                  "finite): the products show a diverged, reset simulation")
         return render_products(model, traj, run.path, video=paths.get("video"), html=paths.get("html"),
                                gltf=paths.get("gltf"), plots=paths.get("plots"),
                                history_csv=history if history.is_file() else None, progress=progress,
-                               video_options=vopts, video_trajs=trajs, skin=skin)
+                               video_options=vopts, video_trajs=trajs, skin=skin, viewer_patterns=viewer)
     finally:
         rundir_lock.release(lock)

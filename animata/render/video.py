@@ -30,6 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from animata.render import FAR_LIGHT_M, creature_bodies, creature_ids, facts, light_list, root_body
+from animata.render import tint_swarm as _tint_swarm
 from animata.render import gl
 
 
@@ -219,8 +220,8 @@ def camera_path(m, traj, L: float, kind: str, idx: np.ndarray) -> tuple[np.ndarr
     """Per shown frame: lookat (N, 3), distance, azimuth and elevation (N,) of camera ``kind``.
 
     follow: :func:`follow_camera`. fixed: one pose for the whole take, looking at the middle of
-    the path's bounding box from the follow camera's direction, far enough that the whole path
-    (plus the creature's reach) stays in view. top: straight down onto the follow point
+    the path's bounding box (in a swarm: every creature's) from the follow camera's direction,
+    far enough that the whole path (plus the creature's reach) stays in view. top: straight down onto the follow point
     (elevation -89.9 deg), x to the right. orbit: the follow camera turning ``ORBIT_DEG_S``
     around the creature.
     """
@@ -231,7 +232,9 @@ def camera_path(m, traj, L: float, kind: str, idx: np.ndarray) -> tuple[np.ndarr
     n = len(idx)
     t = traj.time[idx] - traj.time[0]
     if kind == "fixed":
-        lo, hi = look.min(axis=0), look.max(axis=0)
+        # the whole path, of every creature in a swarm
+        pts = np.vstack([look] + [traj.xpos[idx][:, creature_bodies(m, k)].reshape(-1, 3) for k in creature_ids(m)[1:]])
+        lo, hi = pts.min(axis=0), pts.max(axis=0)
         centre = (lo + hi) / 2
         half_fov = math.radians(float(m.vis.global_.fovy)) / 2
         span = float(np.linalg.norm(hi - lo)) / 2
@@ -242,25 +245,6 @@ def camera_path(m, traj, L: float, kind: str, idx: np.ndarray) -> tuple[np.ndarr
     if kind == "orbit":
         return look, np.full(n, dist), az + ORBIT_DEG_S * t, np.full(n, el)
     return look, np.full(n, dist), np.full(n, az), np.full(n, el)
-
-
-CREATURE_TINTS = [(0.85, 0.45, 0.15), (0.2, 0.45, 0.9), (0.3, 0.75, 0.3), (0.8, 0.3, 0.7), (0.9, 0.8, 0.2),
-                  (0.2, 0.75, 0.8), (0.6, 0.35, 0.2), (0.55, 0.55, 0.6)]
-
-
-def _tint_swarm(m) -> None:
-    """In a world of several creatures, each creature k gets its own colour (creature 0 keeps its own)."""
-    ks = creature_ids(m)
-    if len(ks) < 2:
-        return
-    for k in ks[1:]:
-        rgb = np.array(CREATURE_TINTS[k % len(CREATURE_TINTS)])
-        bodies = set(creature_bodies(m, k))
-        for g in range(m.ngeom):
-            if m.geom_bodyid[g] in bodies:
-                shade = float(np.mean(m.geom_rgba[g, :3])) / 0.6  # keep the file's light/dark parts
-                m.geom_rgba[g, :3] = np.clip(rgb * min(1.3, max(0.6, shade)), 0, 1)
-                m.geom_matid[g] = -1
 
 
 def _title(frame: np.ndarray, lines: list[str], font, alpha: float) -> np.ndarray:
@@ -320,6 +304,9 @@ def _render_in_process(model, trajs, path: Path | None, opts: dict, progress: bo
     if m.nlight == 0:  # the world defines no light: a brighter headlight plus a sun (below)
         m.vis.headlight.diffuse[:] = 0.45
         m.vis.headlight.ambient[:] = 0.25
+    if o.get("camera") == "top":  # looking straight down the headlight mirrors off the floor: no glare
+        m.vis.headlight.specular[:] = 0.0
+        m.vis.headlight.diffuse[:] = np.minimum(m.vis.headlight.diffuse, 0.3)
     font = _font(max(11, height // 36))
     title_font = _font(max(14, height // 14))
     segs = []

@@ -43,6 +43,11 @@ VARIANTS = {
     "euler x2, trunk quadratic damping 0.02": ("euler", 2, lambda m: m.dof_dampingpoly.__setitem__(
         (_spine(m), 0), 0.02)),
     "fast (euler x2, trunk damping 0.6)": ("euler", 2, lambda m: m.dof_damping.__setitem__(_spine(m), 0.6)),
+    "fast, PGS 10 iterations": ("euler", 2, lambda m: (m.dof_damping.__setitem__(_spine(m), 0.6),
+                                                       setattr(m.opt, "solver", mujoco.mjtSolver.mjSOL_PGS),
+                                                       setattr(m.opt, "iterations", 10))),
+    "fast, Newton capped at 3 iterations": ("euler", 2, lambda m: (m.dof_damping.__setitem__(_spine(m), 0.6),
+                                                                   setattr(m.opt, "iterations", 3))),
     "implicit x2": ("implicit", 2, None),
     "implicit x1": ("implicit", 1, None),
 }

@@ -207,3 +207,20 @@ def test_a_run_stored_before_physics_settings_reads_as_standard():
     assert _config_sha(C.build("quick", None, {"episode": {"physics": "fast"}})) != _config_sha(cfg)
     w = world_for(old)
     assert w.substeps == 4 and w.model.opt.timestep == pytest.approx(1 / 240)
+
+
+def test_fast_setting_on_a_creature_without_a_trunk_says_so_once():
+    """The snake's joints are not named spine*: the setting says so in one line per process (not one
+    per world built), and only its substeps apply."""
+    import subprocess
+    import sys
+    code = ("from animata import config\nfrom animata.world.load import load_world\n"
+            f"c = config.build('paper', None, {{'run': {{'creature': {str(SNAKE)!r}}}, "
+            "'episode': {'physics': 'fast'}})\n"
+            "ws = [load_world(c) for _ in range(2)]\nprint(ws[0].substeps, ws[0].model.opt.timestep)")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    sub, dt = r.stdout.split()
+    assert int(sub) == 2 and float(dt) == pytest.approx(1 / 120)
+    lines = [l for l in r.stderr.splitlines() if l.strip()]
+    assert len(lines) == 1 and "spine" in lines[0] and lines[0].startswith("animata: warning:")

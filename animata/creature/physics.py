@@ -46,7 +46,7 @@ class PhysicsSetting:
 
 # "standard": the setting every run before the "fast" one used (Euler x4, the creature's own joints).
 # "fast": half the physics steps. Plain Euler x2 passes the nominal drive but fails the doubled-torque
-# margin on 14 of 16 seeds: a light head whipped by the trunk spins the free root at over 100 rad/s,
+# margin on 16 of 16 seeds: a light head whipped by the trunk spins the free root at over 100 rad/s,
 # about 1 rad per 8.3 ms step, and Euler diverges. Doubling the trunk joints' damping (0.3 -> 0.6)
 # keeps that whip below the step's reach: 0 of 16 seeds warn (docs/creature.md, "A cheaper setting").
 # It is a different creature (a stiffer-feeling trunk), so it is opt-in, not the default.

@@ -6,9 +6,8 @@ the renderers) plus the index arrays the evaluator reads by name, never by magic
 """
 from __future__ import annotations
 
-import warnings
-
 import math
+import sys
 from dataclasses import dataclass
 
 import mujoco
@@ -122,6 +121,7 @@ def _add_solid(body, s: Solid, name: str, rgba, friction: float):
     return g
 
 
+_WARNED: set = set()
 FLOOR_TOLERANCE_M = 0.005  # a start this far into the floor is a contact, not an error
 
 
@@ -178,10 +178,11 @@ def build_world(scenario: Scenario, creature: CreatureInfo, substeps: int = 0, i
     for k in range(scenario.n_creatures):
         attach_creature(spec, creature, f"c{k}/", (0.0, 0.0, 0.0), 0.0)
         damped += physics.set_spine_damping(spec, chosen.spine_damping, f"c{k}/")
-    if chosen.spine_damping is not None and not damped:
-        warnings.warn(f"physics setting {setting!r} damps joints named {physics.SPINE_PREFIX}*, and this "
-                      "creature has none: only its substeps and integrator apply (its stability was "
-                      "measured on the built-in salamander)", stacklevel=2)
+    if chosen.spine_damping is not None and not damped and (setting, creature.path) not in _WARNED:
+        _WARNED.add((setting, creature.path))  # once per creature and process, not per world
+        print(f"animata: warning: physics setting {setting!r} damps joints named {physics.SPINE_PREFIX}*, and "
+              "this creature has none: only its substeps and integrator apply (its stability was measured on "
+              "the built-in salamander)", file=sys.stderr, flush=True)
     model = spec.compile()
 
     def ids(kind, names):

@@ -32,6 +32,7 @@ from mujoco import batch as mjbatch
 
 from animata import config as config_mod
 from animata.config import Config
+from animata.creature.physics import warning_count
 from animata.control.controller import layout_for
 from animata.control.policy import Policy, readings
 from animata.world.fluids import apply_forces, fluids
@@ -157,7 +158,7 @@ def stage_profile(world, rec: _ControlRecorder, patterns: list[int], sims: int =
         for key, name in _STAGES + [("step", "mjTIMER_STEP")]:
             total[key] += d.timer[getattr(mujoco.mjtTimer, name)].duration
         n_step += steps * world.substeps
-        if _warnings(d):
+        if warning_count(d):
             break
     us = {k: 1e6 * v / max(n_step, 1) for k, v in total.items()}
     us["other"] = max(0.0, us["step"] - sum(us[k] for k in _TOP))
@@ -165,10 +166,6 @@ def stage_profile(world, rec: _ControlRecorder, patterns: list[int], sims: int =
             "us_per_control_period": us["step"] * world.substeps,
             "nefc_mean": nefc / max(n_step, 1), "contacts_mean": ncon / max(n_step, 1),
             "solver_iterations_mean": niter / max(n_step, 1), "simulations": min(sims, rec.ctrl.shape[0])}
-
-
-def _warnings(d) -> int:
-    return int(sum(int(w.number) for w in d.warning))
 
 
 # -- the naive reference: one process per core, one simulation at a time, mj_step in Python ----

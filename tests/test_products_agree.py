@@ -66,7 +66,7 @@ def test_the_video_caption_shows_those_numbers(run):
 
 
 def test_glb_meshes_have_no_zero_area_triangles(run):
-    from animata.render.gltf import triangle_areas
+    from animata.render.meshes import triangle_areas
     g = pygltflib.GLTF2().load(str(run / "best.glb"))
     blob = g.binary_blob()
     n_tri = 0

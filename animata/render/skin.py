@@ -327,7 +327,7 @@ def creature_skin(model, k: int = 0, ring: int = 16, limb_ring: int = 10, statio
                   length_m: float | None = None) -> Skin:
     """The continuous skinned surface of creature ``k`` (see the module doc)."""
     from animata.render import creature_bodies
-    from animata.render.gltf import drop_degenerate, geom_mesh
+    from animata.render.meshes import drop_degenerate, geom_mesh
     d = rest_pose(model)
     bodies = creature_bodies(model, k)
     index = {b: i for i, b in enumerate(bodies)}

@@ -137,6 +137,7 @@ def multi(browser, tmp_path_factory):
     _, traj1 = make_world(2.5, seed=1)
     traj1.meta["pattern"] = 3
     traj1.meta["pattern_name"] = "other"
+    traj0.meta["pattern_fitness"], traj1.meta["pattern_fitness"] = 1234.5, -678.25  # each pattern's own V * L
     path = tmp_path_factory.mktemp("viewer_multi") / "viewer.html"
     write_html(model, traj0, path, patterns=[(model, traj0), (model, traj1)], skin=True)
     import base64
@@ -178,6 +179,8 @@ def test_the_pattern_selector_switches_without_reloading(multi):
             assert np.abs(got - traj.xpos[f, head]).max() < 1e-3, (i, f)
         rows = dict(zip(pg.locator("#facts .k").all_inner_texts(), pg.locator("#facts .v").all_inner_texts()))
         assert rows["pattern"] == str(traj.meta["pattern"])
+        # the panel shows the shown pattern's own fitness term (4 significant digits), not the run's total
+        assert float(rows["pattern fitness"]) == pytest.approx(traj.meta["pattern_fitness"], rel=1e-3)
     # the two replays really differ where the check looks, and the page was never reloaded
     assert np.abs(trajs[0].xpos[45, head] - trajs[1].xpos[45, head]).max() > 1e-3
     assert pg.evaluate("window.__same_page") == 41

@@ -152,13 +152,16 @@ def _geom_halfsize(model, g: int) -> float:
 
 
 def facts(model, traj) -> dict:
-    """The few numbers every product shows: scenario, creature, generation, fitness, duration,
+    """The few numbers every product shows: scenario, creature, generation, fitness (the run's, over
+    every pattern, and this pattern's own term), duration,
     speed and duty factors of creature 0. Speed and duty factors come from
     :func:`animata.analysis.metrics.headline`, the definitions ``animata analyze`` uses too."""
     from animata.analysis import metrics
 
     m = traj.meta
     out = {k: m[k] for k in ("scenario", "pattern", "generation", "fitness", "creature") if k in m}
+    if "pattern_fitness" in m:  # this pattern's own share V * L of the run's fitness (eq. 13)
+        out["pattern_fitness"] = float(m["pattern_fitness"])
     duration = float(traj.time[-1] - traj.time[0]) if len(traj.time) > 1 else 0.0
     out["duration_s"] = round(duration, 3)
     out["fps"] = traj.fps

@@ -36,6 +36,7 @@ function fillFacts(panel, facts, creature) {
   const rows = [
     ['scenario', facts.scenario], ['pattern', facts.pattern], ['generation', facts.generation],
     ['fitness', typeof facts.fitness === 'number' ? facts.fitness.toPrecision(4) : facts.fitness],
+    ['pattern fitness', typeof facts.pattern_fitness === 'number' ? facts.pattern_fitness.toPrecision(4) : undefined],
     ['creature', facts.creature], ['duration', facts.duration_s !== undefined ? `${facts.duration_s} s` : undefined],
     ['speed', facts.speed_bl_s !== undefined ? `${facts.speed_bl_s.toFixed(3)} body lengths/s` : undefined],
     [facts.duty_from_s ? `duty factor (t ≥ ${facts.duty_from_s} s)` : 'duty factor', facts.duty_factor

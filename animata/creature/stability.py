@@ -28,35 +28,39 @@ def _hinges(model) -> list[int]:
     return [i for i in range(model.nv) if model.jnt_type[model.dof_jntid[i]] == mujoco.mjtJoint.mjJNT_HINGE]
 
 
-# label -> (integrator, substeps, change to the compiled model)
+# label -> (a physics setting's name, or (integrator, substeps); a change to the compiled model).
+# The settings' rows build exactly what the product runs (physics.SETTINGS), not a copy of it.
 VARIANTS = {
-    "standard (euler x4)": ("euler", 4, None),
-    "euler x3": ("euler", 3, None),
-    "euler x2": ("euler", 2, None),
-    "euler x2, implicitfast": ("implicitfast", 2, None),
-    "euler x2, hinge armature 0.02": ("euler", 2, lambda m: m.dof_armature.__setitem__(_hinges(m), 0.02)),
-    "euler x2, hinge armature 0.05": ("euler", 2, lambda m: m.dof_armature.__setitem__(_hinges(m), 0.05)),
-    "euler x2, root rotation damping 0.05": ("euler", 2, lambda m: m.dof_damping.__setitem__([3, 4, 5], 0.05)),
-    "euler x2, limb damping 0.6": ("euler", 2, lambda m: m.dof_damping.__setitem__(
+    "standard (euler x4)": ("standard", None),
+    "euler x3": (("euler", 3), None),
+    "euler x2": (("euler", 2), None),
+    "euler x2, implicitfast": (("implicitfast", 2), None),
+    "euler x2, hinge armature 0.02": (("euler", 2), lambda m: m.dof_armature.__setitem__(_hinges(m), 0.02)),
+    "euler x2, hinge armature 0.05": (("euler", 2), lambda m: m.dof_armature.__setitem__(_hinges(m), 0.05)),
+    "euler x2, root rotation damping 0.05": (("euler", 2), lambda m: m.dof_damping.__setitem__([3, 4, 5], 0.05)),
+    "euler x2, limb damping 0.6": (("euler", 2), lambda m: m.dof_damping.__setitem__(
         sorted(set(_hinges(m)) - set(_spine(m))), 0.6)),
-    "euler x2, trunk damping 0.45": ("euler", 2, lambda m: m.dof_damping.__setitem__(_spine(m), 0.45)),
-    "euler x2, trunk quadratic damping 0.02": ("euler", 2, lambda m: m.dof_dampingpoly.__setitem__(
+    "euler x2, trunk damping 0.45": (("euler", 2), lambda m: m.dof_damping.__setitem__(_spine(m), 0.45)),
+    "euler x2, trunk quadratic damping 0.02": (("euler", 2), lambda m: m.dof_dampingpoly.__setitem__(
         (_spine(m), 0), 0.02)),
-    "fast (euler x2, trunk damping 0.6)": ("euler", 2, lambda m: m.dof_damping.__setitem__(_spine(m), 0.6)),
-    "fast, PGS 10 iterations": ("euler", 2, lambda m: (m.dof_damping.__setitem__(_spine(m), 0.6),
-                                                       setattr(m.opt, "solver", mujoco.mjtSolver.mjSOL_PGS),
-                                                       setattr(m.opt, "iterations", 10))),
-    "fast, Newton capped at 3 iterations": ("euler", 2, lambda m: (m.dof_damping.__setitem__(_spine(m), 0.6),
-                                                                   setattr(m.opt, "iterations", 3))),
-    "implicit x2": ("implicit", 2, None),
-    "implicit x1": ("implicit", 1, None),
+    "fast (euler x2, trunk damping 0.6)": ("fast", None),
+    "fast, PGS 10 iterations": ("fast", lambda m: (setattr(m.opt, "solver", mujoco.mjtSolver.mjSOL_PGS),
+                                                   setattr(m.opt, "iterations", 10))),
+    "fast, Newton capped at 3 iterations": ("fast", lambda m: setattr(m.opt, "iterations", 3)),
+    "implicit x2": (("implicit", 2), None),
+    "implicit x1": (("implicit", 1), None),
 }
 
 
 def measure(label: str, seeds_double: int = 16, seconds: float = 20.0) -> dict:
-    integrator, substeps, change = VARIANTS[label]
+    base, change = VARIANTS[label]
     info = load_creature()
-    model, data = P.ground_scene(info, integrator, substeps)
+    if isinstance(base, str):
+        model, data = P.ground_scene(info, setting=base)
+        substeps = P.SETTINGS[base].substeps
+    else:
+        model, data = P.ground_scene(info, *base)
+        substeps = base[1]
     if change is not None:
         change(model)
     nominal, vmax, wall = [], 0.0, []

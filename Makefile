@@ -13,7 +13,7 @@ OUT ?= runs/quick-$(shell date +%Y%m%d-%H%M%S)
 $(VENV)/.installed: pyproject.toml
 	python3 -m venv $(VENV)
 	$(PIP) install -q --upgrade pip
-	$(PIP) install -q -e '.[test,ray]'
+	$(PIP) install -q -e '.[test,ray,warp]'
 	touch $@
 
 setup: $(VENV)/.installed viewer

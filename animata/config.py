@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import re
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -24,7 +25,8 @@ class RunSection:
     generations: int = 100
     optimizer: str = "ga"  # ga | cmaes
     workers: int = 0  # physics threads; 0 = all cores
-    engine: str = "local"  # local | ray
+    engine: str = "local"  # local | ray | warp (MuJoCo Warp, the whole loop on one device)
+    device: str = ""  # with engine = "warp": a Warp device, "cuda:0" or "cpu"; "" = a GPU if any, else the CPU
     creature: str = ""  # path to an MJCF creature; "" = built-in salamander
 
 
@@ -48,6 +50,16 @@ class GASection:
 class CMAESSection:
     sigma0: float = 0.3
     diagonal: str = "auto"  # auto | true | false
+
+
+# The evaluation back ends; "local" and "ray" run MuJoCo's C engine (their results are identical),
+# "warp" runs MuJoCo Warp in float32 (its results agree with them within tolerances, docs/scaling.md).
+ENGINES = ("local", "ray", "warp")
+
+
+def engine_family(engine: str) -> str:
+    """The physics an engine runs: "mujoco" (the C engine: local, ray) or "warp"."""
+    return "warp" if engine == "warp" else "mujoco"
 
 
 # The names of the physics settings (their values live in animata/creature/physics.py SETTINGS).
@@ -216,7 +228,9 @@ def validate(cfg: Config) -> Config:
     need(cfg.run.generations <= MAX_COUNT, f"run.generations must be <= {MAX_COUNT}, got {cfg.run.generations}")
     need(cfg.run.workers >= 0, f"run.workers must be >= 0, got {cfg.run.workers}")
     need(cfg.run.optimizer in ("ga", "cmaes"), f"run.optimizer must be 'ga' or 'cmaes', got {cfg.run.optimizer!r}")
-    need(cfg.run.engine in ("local", "ray"), f"run.engine must be 'local' or 'ray', got {cfg.run.engine!r}")
+    need(cfg.run.engine in ENGINES, f"run.engine must be 'local', 'ray' or 'warp', got {cfg.run.engine!r}")
+    need(cfg.run.device == "" or cfg.run.device == "cpu" or re.fullmatch(r"cuda(:\d+)?", cfg.run.device) is not None,
+         f"run.device must be 'cpu', 'cuda' or 'cuda:N' (or empty: a GPU if any), got {cfg.run.device!r}")
     need(cfg.episode.steps >= 1, f"episode.steps must be positive, got {cfg.episode.steps}")
     need(cfg.episode.steps <= MAX_COUNT, f"episode.steps must be <= {MAX_COUNT} ({MAX_COUNT / 60 / 86400:.0f} days "
          f"at 60 Hz), got {cfg.episode.steps}")
@@ -281,7 +295,8 @@ def build(preset: str = "paper", file: str | Path | None = None, overrides: dict
 # saved config.toml holds every key, so a missing one means a run made before the key existed.
 LEGACY = {("ann", "light_gain"): 1.0, ("cpg", "posture"): 0.0, ("ann", "inputs"): "raw",
           ("cpg", "phase_synapses"): False, ("ga", "mutation"): "gene", ("ga", "mutation_genes"): 4.0,
-          ("ann", "light_skip"): False, ("episode", "physics"): "standard"}
+          ("ann", "light_skip"): False, ("episode", "physics"): "standard",
+          ("run", "device"): ""}
 
 
 def from_dict(values: dict, source: str) -> Config:

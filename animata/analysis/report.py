@@ -20,15 +20,19 @@ def analyze_run(run_dir, pattern: int = 0, scenario: str | None = None, zero_opt
         traj.save(save)
     out = analyze_trajectory(traj, model, skip_s=skip_s)
     out.update({"run_dir": str(run_dir), "trained_in": traj.meta.get("trained_in"),
-                "zero_optical": zero_optical, "blind_to_others": blind_to_others})
+                "zero_optical": zero_optical, "blind_to_others": blind_to_others,
+                "evolved_on": traj.meta.get("evolved_on", "mujoco")})
     # the replay's own score of this pattern beside the run's record of it: the same simulation
     # must give the same number (a mismatch: an edited best.json, another animata or MuJoCo)
     replay = traj.meta.get("pattern_fitness")
     stored = traj.meta.get("stored_pattern_fitness")
     out["replay_pattern_fitness"], out["stored_pattern_fitness"] = replay, stored
     out["unstable"] = bool(traj.meta.get("unstable"))
-    if scenario or zero_optical or blind_to_others or steps is not None or stored is None:
-        out["fitness_check"] = "not comparable"  # a variant, another length, or no record
+    if scenario or zero_optical or blind_to_others or steps is not None or stored is None \
+            or traj.meta.get("evolved_on") == "warp":
+        # a variant, another length, no record, or a run scored on MuJoCo Warp (float32 physics:
+        # the C engine's replay agrees only within tolerances, docs/scaling.md)
+        out["fitness_check"] = "not comparable"
     elif out["unstable"] or replay is None or not math.isclose(replay, stored, rel_tol=1e-9, abs_tol=1e-9):
         out["fitness_check"] = "mismatch"
     else:

@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
+from animata import config as config_mod
 from animata.errors import UserError
 from animata.evaluate.episode import Simulator
 from animata.run.memory import check_replay_memory
@@ -61,7 +62,8 @@ def replay_variant(run_dir: Path, pattern: int = 0, scenario: str | None = None,
     cls = _ZeroOptical if zero_optical else Simulator
     meta = {"generation": best["generation"], "fitness": best["fitness"], "optimizer": best.get("optimizer", "ga"),
             "run_dir": str(run_dir), "zero_optical": zero_optical, "blind_to_others": blind_to_others,
-            "trained_in": trained_in, "genome": genome, "stored_pattern_fitness": _stored(best, pattern)}
+            "trained_in": trained_in, "genome": genome, "stored_pattern_fitness": _stored(best, pattern),
+            "evolved_on": config_mod.engine_family(cfg.run.engine)}
     # the same code path as animata.run.replay: the fitness run, bit for bit
     traj, _ = simulate_genome(world, cfg, np.asarray(best["genome"], dtype=np.float64), pattern, steps, meta, cls)
     return world.model, traj, world

@@ -100,7 +100,9 @@ def text_report(r: dict) -> str:
         elif check == "match":
             line += " (match)"
         else:
-            line += " (not comparable: a variant or another episode length)"
+            line += (" (not comparable: the run was scored on MuJoCo Warp, float32; this replay runs MuJoCo's C"
+                     " engine, docs/scaling.md)" if r.get("evolved_on") == "warp"
+                     else " (not comparable: a variant or another episode length)")
         lines.append(line)
     if r.get("unstable"):
         lines.append("UNSTABLE: the replay diverged (MuJoCo warned, or the genome is not finite); "

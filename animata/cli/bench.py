@@ -34,6 +34,12 @@ def add_parser(sub) -> None:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
                    help="any config key, as for evolve (e.g. --set episode.substeps=2); repeatable")
+    p.add_argument("--engine", choices=["local", "warp"], default="local",
+                   help="local: MuJoCo's C engine (default); warp: the MuJoCo Warp engine, beside the C engine")
+    p.add_argument("--device", default="", help="with --engine warp: cuda:0, cuda:N or cpu (default: a GPU if any)")
+    p.add_argument("--scaling", default="200,1000,5000", metavar="N,N,...",
+                   help="with --engine warp: populations whose worlds/s are measured (default 200,1000,5000)")
+    p.add_argument("--scaling-steps", type=int, default=20, help="with --engine warp: steps per scaling run")
     p.add_argument("--json", action="store_true", help="print the figures as JSON")
     p.set_defaults(func=run)
 
@@ -51,8 +57,40 @@ def run(args) -> int:
     overrides = parse_set(args.set)
     from animata.evaluate.bench import bench_config, format_text, run_bench
     bench_config(args.scenario, args.population, args.steps, args.seed, overrides)  # bad key: one line
+    if args.engine == "warp":
+        return _run_warp(args, overrides)
     res = run_bench(args.scenario, args.population, args.steps, threads, args.repeat, args.naive_sims,
                     args.seed, log=None if args.json else (lambda s: print(s, file=sys.stderr)),
                     overrides=overrides)
+    print(json.dumps(res, indent=2) if args.json else format_text(res))
+    return 0
+
+
+def _populations(text: str) -> list[int]:
+    out = []
+    for part in str(text).split(","):
+        if part.strip():
+            try:
+                n = int(part)
+            except ValueError:
+                raise UserError(f"--scaling takes positive integers separated by commas, got {part!r}") from None
+            if n < 1:
+                raise UserError(f"--scaling takes positive integers, got {n}")
+            out.append(n)
+    return out
+
+
+def _run_warp(args, overrides: dict) -> int:
+    from animata import config
+    from animata.evaluate import warp
+    warp.require()
+    if args.scaling_steps < 1:
+        raise UserError("--scaling-steps must be >= 1")
+    pops = _populations(args.scaling)
+    config.validate(config.build("paper", overrides={"run": {"engine": "warp", "device": args.device}}))
+    from animata.evaluate.warp.bench import format_text, run_warp_bench
+    res = run_warp_bench(args.scenario, args.population, args.steps, args.device, args.repeat, pops,
+                         args.scaling_steps, args.naive_sims, args.seed,
+                         log=None if args.json else (lambda s: print(s, file=sys.stderr)), overrides=overrides)
     print(json.dumps(res, indent=2) if args.json else format_text(res))
     return 0

@@ -21,7 +21,10 @@ def add_parser(sub) -> None:
     p.add_argument("--workers", type=int, help="physics threads (default: all cores)")
     p.add_argument("--creature", metavar="PATH", help="MJCF creature file (default: built-in salamander)")
     p.add_argument("--optimizer", choices=["ga", "cmaes"])
-    p.add_argument("--engine", choices=["local", "ray"])
+    p.add_argument("--engine", choices=["local", "ray", "warp"],
+                   help="local: MuJoCo on all cores (default); ray: a Ray cluster; warp: MuJoCo Warp on one device "
+                        "(pip install 'animata[warp]')")
+    p.add_argument("--device", help="with --engine warp: cuda:0, cuda:N or cpu (default: a GPU if any, else cpu)")
     p.add_argument("--address", default=os.environ.get("ANIMATA_RAY_ADDRESS"),
                    help="Ray cluster address (with --engine ray; default $ANIMATA_RAY_ADDRESS, else a Ray of its own)")
     p.add_argument("--out", metavar="DIR", help="run directory (default: runs/SCENARIO)")
@@ -56,7 +59,7 @@ def overrides_from(args) -> dict:
     for key, section, name in (("population", "ga", "population"), ("generations", "run", "generations"),
                                ("steps", "episode", "steps"), ("seed", "run", "seed"),
                                ("workers", "run", "workers"), ("optimizer", "run", "optimizer"),
-                               ("engine", "run", "engine")):
+                               ("engine", "run", "engine"), ("device", "run", "device")):
         v = getattr(args, key)
         if v is not None:
             o.setdefault(section, {})[name] = v
@@ -79,6 +82,9 @@ def run(args) -> int:
         defaults = scenario_mod.load(args.scenario).config  # unknown scenario: refused before anything is written
     overrides = overrides_from(args)
     cfg = config.build(args.preset or "paper", args.config, overrides, scenario_defaults=defaults)
+    if cfg.run.engine == "warp":  # not installed: one line, before anything is written
+        from animata.evaluate import warp
+        warp.require()
     # what the user asked for explicitly: on --resume, anything that contradicts the run is refused
     explicit: dict = {}
     for part in ((config.PRESETS.get(args.preset, {}) if args.preset else {}),

@@ -20,14 +20,16 @@ from animata.storage import load_checkpoint
 from animata.world.builder import World
 
 # run-section keys a resume may change: they do not change the results
-RESUMABLE_KEYS = ("generations", "workers", "engine")
+RESUMABLE_KEYS = ("generations", "workers", "engine", "device")
 
 
 def config_sha(cfg: Config) -> str:
     """The fingerprint a checkpoint carries of the configuration that wrote it."""
     d = cfg.to_dict()
     for k in RESUMABLE_KEYS:  # may change on resume without changing results
-        d["run"].pop(k)
+        d["run"].pop(k, None)
+    if config_mod.engine_family(cfg.run.engine) == "warp":  # other physics: another configuration
+        d["run"]["physics_engine"] = "warp"
     # keys added later: at the value older runs ran with they stay out, so those runs still resume
     for (section, key), old in config_mod.LEGACY.items():
         if d[section].get(key) == old:
@@ -60,7 +62,15 @@ def resume_config(cfg: Config, run: RunDir, meta: dict, explicit: dict | None) -
         stored.run.generations = max(stored.run.generations, cfg.run.generations)
     elif "generations" in explicit.get("run", {}):  # the command line: only what was asked for
         stored.run.generations = cfg.run.generations
-    stored.run.workers, stored.run.engine = cfg.run.workers, cfg.run.engine
+    given_run = (explicit or {}).get("run", {})
+    engine = cfg.run.engine if explicit is None or "engine" in given_run else stored.run.engine
+    if config_mod.engine_family(engine) != config_mod.engine_family(stored.run.engine):
+        raise UserError(f"--resume: the run was evolved on the {stored.run.engine!r} engine and its physics "
+                        f"differs from {engine!r}'s (docs/scaling.md); resume it with --engine {stored.run.engine}, "
+                        "or start anew with --force")
+    stored.run.workers, stored.run.engine = cfg.run.workers, engine
+    if explicit is None or "device" in given_run:
+        stored.run.device = cfg.run.device
     if meta.get("config_sha") != config_sha(stored):
         raise UserError(f"{run}: checkpoint belongs to a different configuration than {run.config_file}; "
                         "refusing to resume")

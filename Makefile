@@ -8,7 +8,7 @@ VIEWER := animata/render/viewer
 APT_PACKAGES := libegl1 libegl-mesa0 libgl1-mesa-dri libosmesa6 chromium blender python3-numpy
 OUT ?= runs/quick-$(shell date +%Y%m%d-%H%M%S)
 
-.PHONY: setup system viewer demo test bench clean
+.PHONY: setup system viewer demo test bench bench-gpu clean
 
 $(VENV)/.installed: pyproject.toml
 	python3 -m venv $(VENV)
@@ -42,6 +42,12 @@ test: system setup
 bench: setup
 	$(VENV)/bin/animata bench --scenario ground
 	$(VENV)/bin/animata bench --scenario water
+
+# On a machine with an NVIDIA GPU: one paper generation (200 x 4 x 3000) on the Warp engine, its
+# scaling to 1,000 and 5,000 individuals, and its agreement with the C engine (docs/scaling.md).
+bench-gpu: setup
+	$(VENV)/bin/animata bench --engine warp --device cuda:0 --population 200 --steps 3000 --repeat 1 \
+	  --scaling 200,1000,5000 --scaling-steps 300 --json
 
 clean:
 	rm -rf $(VENV) $(VIEWER)/node_modules $(VIEWER)/dist

@@ -215,3 +215,13 @@ def test_bench_reports_speed_scaling_and_agreement(warp_cache):
     assert a["genomes"] == 4 and a["same_device_identical"] is True
     assert a["fitness_max_rel_diff"] < 0.05 and a["fitness_spearman"] >= 0.8
     assert res["setup"]["device"] == "cpu" and res["setup"]["cuda_graph"] is False
+
+
+def test_a_worlds_result_does_not_depend_on_the_worlds_beside_it(warp_cache):
+    from animata.evaluate.warp.engine import WarpSimulator
+    cfg, world = _world("ground")
+    g = _genomes(cfg, world, 5, 0)
+    two = WarpSimulator(world, cfg, 2, "cpu").run(g[:2], 40)
+    five = WarpSimulator(world, cfg, 5, "cpu").run(g, 40)
+    assert np.array_equal(two.fitness, five.fitness[:2]) and np.array_equal(two.V, five.V[:2])
+    assert np.array_equal(two.L, five.L[:2])

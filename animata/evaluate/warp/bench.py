@@ -124,6 +124,7 @@ def run_warp_bench(scenario: str = "ground", population: int = 50, steps: int = 
         "cpu_us_per_step": {"raw": 1e6 * cpu["raw"] / (nsim * steps), "closed_loop": 1e6 * cpu["closed"] / (nsim * steps),
                             "naive": 1e6 * naive_cpu},
         "first_call_s": t_first,
+        "closed_loop_episode_s": best["closed"],  # one whole evaluation of the bench's population
         "agreement": {"genomes": int(ok.sum()), "fitness_max_rel_diff": float(rel.max()) if rel.size else None,
                       "fitness_median_rel_diff": float(np.median(rel)) if rel.size else None,
                       "fitness_spearman": spearman(first.fitness[ok], c_res.fitness[ok]) if ok.sum() > 1 else None,

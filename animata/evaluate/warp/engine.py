@@ -41,8 +41,10 @@ def kernel_cache_dir() -> Path:
 def init_warp():
     """Import and initialise Warp once, with animata's kernel cache and without its banner."""
     import warp as wp
-    wp.config.kernel_cache_dir = str(kernel_cache_dir())  # read by the first wp.init() only
-    wp.config.quiet = True
+    if not getattr(init_warp, "done", False):
+        wp.config.kernel_cache_dir = str(kernel_cache_dir())  # read by the first wp.init() only
+        wp.config.log_level = wp.LOG_ERROR  # no banner, no line per loaded module
+        init_warp.done = True
     wp.init()
     return wp
 

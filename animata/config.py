@@ -93,6 +93,10 @@ class ANNSection:
     # The optical inputs S_L also connect straight to the output neurons, past the hidden layer's
     # bottleneck (docs/paper.md, "Sight steers"): one more synapse per output neuron and sensor.
     light_skip: bool = False
+    # The ANN reads S_P times this gain (1 = the literal input). S_P is 0 or 1 on every sensor at
+    # once, so with weights in [-1, 1] and T = 4 the medium moves an output by a few per cent only
+    # (docs/paper.md, "The pressure input's path to the CPG").
+    pressure_gain: float = 1.0
 
 
 @dataclass
@@ -113,6 +117,11 @@ class CPGSection:
     # Two CPG-to-actuator synapses per DOF that mix each neuron's output with its quadrature, so
     # each joint gets its own phase (animata/control/cpg.py); replaces motor_synapses when true.
     phase_synapses: bool = True
+    # Extension (0 = off): > 0 adds one ANN output q_i per DOF that shifts the quadrature synapse,
+    # s_i + phase_modulation * (2 q_i - 1), so the sensors (S_P: the medium) can change each joint's
+    # phase, e.g. a standing wave on land and a travelling wave in water (animata/control/cpg.py).
+    # Needs phase_synapses.
+    phase_modulation: float = 0.0
 
 
 @dataclass
@@ -249,6 +258,10 @@ def validate(cfg: Config) -> Config:
     need(cfg.cpg.b_max >= cfg.cpg.b_min >= 0, "cpg.b_min must be in [0, b_max]")
     need(cfg.cpg.g_max > 0 and cfg.cpg.output_scale > 0, "cpg.g_max and cpg.output_scale must be > 0")
     need(0.0 <= cfg.cpg.posture <= 5.0, f"cpg.posture must be in [0, 5], got {cfg.cpg.posture}")
+    need(0.0 <= cfg.cpg.phase_modulation <= 5.0, f"cpg.phase_modulation must be in [0, 5], got {cfg.cpg.phase_modulation}")
+    need(cfg.cpg.phase_modulation == 0.0 or cfg.cpg.phase_synapses,
+         "cpg.phase_modulation > 0 needs cpg.phase_synapses = true (it shifts their quadrature synapse)")
+    need(0.0 < cfg.ann.pressure_gain <= 100.0, f"ann.pressure_gain must be in (0, 100], got {cfg.ann.pressure_gain}")
     need(cfg.cpg.dt_substeps >= 1, f"cpg.dt_substeps must be >= 1, got {cfg.cpg.dt_substeps}")
     need(cfg.sensors.omega_max > 0, f"sensors.omega_max must be > 0, got {cfg.sensors.omega_max}")
     need(cfg.cmaes.sigma0 > 0, f"cmaes.sigma0 must be > 0, got {cfg.cmaes.sigma0}")
@@ -296,7 +309,7 @@ def build(preset: str = "paper", file: str | Path | None = None, overrides: dict
 LEGACY = {("ann", "light_gain"): 1.0, ("cpg", "posture"): 0.0, ("ann", "inputs"): "raw",
           ("cpg", "phase_synapses"): False, ("ga", "mutation"): "gene", ("ga", "mutation_genes"): 4.0,
           ("ann", "light_skip"): False, ("episode", "physics"): "standard",
-          ("run", "device"): ""}
+          ("run", "device"): "", ("ann", "pressure_gain"): 1.0, ("cpg", "phase_modulation"): 0.0}
 
 
 def from_dict(values: dict, source: str) -> Config:

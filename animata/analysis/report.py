@@ -11,16 +11,16 @@ from animata.analysis.variants import replay_variant
 
 def analyze_run(run_dir, pattern: int = 0, scenario: str | None = None, zero_optical: bool = False,
                 blind_to_others: bool = False, steps: int | None = None, skip_s: float = 1.0, save=None,
-                genome: str = "best") -> dict:
+                genome: str = "best", zero_pressure: bool = False) -> dict:
     """Gait metrics of the run's best genome (or generation 0's best) in one start pattern, with the
     replay's own fitness beside the run's record of it (fitness_check: match, mismatch or not comparable)."""
     model, traj, _ = replay_variant(Path(run_dir), pattern, scenario, zero_optical, blind_to_others, steps,
-                                    genome)
+                                    genome, zero_pressure)
     if save:
         traj.save(save)
     out = analyze_trajectory(traj, model, skip_s=skip_s)
     out.update({"run_dir": str(run_dir), "trained_in": traj.meta.get("trained_in"),
-                "zero_optical": zero_optical, "blind_to_others": blind_to_others,
+                "zero_optical": zero_optical, "blind_to_others": blind_to_others, "zero_pressure": zero_pressure,
                 "evolved_on": traj.meta.get("evolved_on", "mujoco")})
     # the replay's own score of this pattern beside the run's record of it: the same simulation
     # must give the same number (a mismatch: an edited best.json, another animata or MuJoCo)
@@ -28,7 +28,7 @@ def analyze_run(run_dir, pattern: int = 0, scenario: str | None = None, zero_opt
     stored = traj.meta.get("stored_pattern_fitness")
     out["replay_pattern_fitness"], out["stored_pattern_fitness"] = replay, stored
     out["unstable"] = bool(traj.meta.get("unstable"))
-    if scenario or zero_optical or blind_to_others or steps is not None or stored is None \
+    if scenario or zero_optical or zero_pressure or blind_to_others or steps is not None or stored is None \
             or traj.meta.get("evolved_on") == "warp":
         # a variant, another length, no record, or a run scored on MuJoCo Warp (float32 physics:
         # the C engine's replay agrees only within tolerances, docs/scaling.md)

@@ -6,6 +6,8 @@
   the destination nor obstacles nor other creatures).
 * ``blind_to_others``: the other creatures of a swarm are not perceived (their negative lights
   have brightness 0); the destination and the obstacles still are.
+* ``zero_pressure``: the controller reads S_P = 0 (it cannot tell water from air); the recorded
+  readings keep the true S_P, so the analysis still knows which medium each moment is in.
 """
 from __future__ import annotations
 
@@ -30,6 +32,19 @@ class _ZeroOptical(Simulator):
         return reading, pos, axis
 
 
+class _ZeroPressure(Simulator):
+    """The controller reads S_P = 0 on every sensor; the trajectory keeps the true S_P, so the
+    analysis still splits the episode by the medium the creature is really in."""
+    def act(self, weights, reading, *args, **kwargs):
+        reading = reading.copy()
+        reading[..., 2] = 0.0
+        return super().act(weights, reading, *args, **kwargs)
+
+
+class _ZeroOpticalAndPressure(_ZeroPressure, _ZeroOptical):
+    pass
+
+
 def _stored(best: dict, pattern: int):
     """The run's own record of this pattern's fitness (best.json / generation0.json), if any."""
     try:
@@ -39,7 +54,8 @@ def _stored(best: dict, pattern: int):
 
 
 def replay_variant(run_dir: Path, pattern: int = 0, scenario: str | None = None, zero_optical: bool = False,
-                   blind_to_others: bool = False, steps: int | None = None, genome: str = "best"):
+                   blind_to_others: bool = False, steps: int | None = None, genome: str = "best",
+                   zero_pressure: bool = False):
     """(model, Trajectory, world) of the run's best genome (or the best of generation 0 with
     genome="generation0") under the requested variant."""
     from animata.world import scenario as scenario_mod
@@ -59,9 +75,11 @@ def replay_variant(run_dir: Path, pattern: int = 0, scenario: str | None = None,
     if not 0 <= pattern < n:
         raise UserError(f"--pattern must be in [0, {n - 1}] for scenario {world.scenario.name}, got {pattern}")
     check_replay_memory(world, steps or cfg.episode.steps)
-    cls = _ZeroOptical if zero_optical else Simulator
+    cls = {(False, False): Simulator, (True, False): _ZeroOptical, (False, True): _ZeroPressure,
+           (True, True): _ZeroOpticalAndPressure}[(bool(zero_optical), bool(zero_pressure))]
     meta = {"generation": best["generation"], "fitness": best["fitness"], "optimizer": best.get("optimizer", "ga"),
             "run_dir": str(run_dir), "zero_optical": zero_optical, "blind_to_others": blind_to_others,
+            "zero_pressure": zero_pressure,
             "trained_in": trained_in, "genome": genome, "stored_pattern_fitness": _stored(best, pattern),
             "evolved_on": config_mod.engine_family(cfg.run.engine)}
     # the same code path as animata.run.replay: the fitness run, bit for bit

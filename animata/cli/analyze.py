@@ -13,6 +13,8 @@ def add_parser(sub) -> None:
     p.add_argument("--all-patterns", action="store_true", help="analyse every start pattern")
     p.add_argument("--scenario", metavar="NAME", help="replay the genome in another scenario (same creature)")
     p.add_argument("--zero-optical", action="store_true", help="optical sensors read S_L = 0 (blind creature)")
+    p.add_argument("--zero-pressure", action="store_true",
+                   help="the controller reads S_P = 0 (cannot tell water from air); media still split by the true S_P")
     p.add_argument("--blind-to-others", action="store_true",
                    help="other creatures are not perceived (their negative lights have brightness 0)")
     p.add_argument("--steps", type=int, help="episode length in control steps (default: the run's)")
@@ -113,6 +115,8 @@ def text_report(r: dict) -> str:
         lines.append("(optical sensors zeroed)")
     if r.get("blind_to_others"):
         lines.append("(other creatures not perceived)")
+    if r.get("zero_pressure"):
+        lines.append("(pressure sensors zeroed for the controller)")
     if r.get("gait_from_s") is not None:
         lines.append(f"(speed: centre of mass, net displacement over the whole episode / duration / body length;"
                      f" gait metrics and duty factors from t = {r['gait_from_s']:g} s; docs/scenarios.md)")
@@ -166,7 +170,8 @@ def run(args) -> int:
         patterns = [args.pattern]
     from animata.progress import bar
     results = [analyze_run(args.run_dir, p, args.scenario, args.zero_optical, args.blind_to_others, args.steps,
-                           args.skip, args.save if len(patterns) == 1 else None, args.genome)
+                           args.skip, args.save if len(patterns) == 1 else None, args.genome,
+                           args.zero_pressure)
                for p in bar(patterns, len(patterns) > 1 and not getattr(args, "no_progress", False),
                             desc="analyze", unit="pattern")]
     if args.json:

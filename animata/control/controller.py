@@ -17,7 +17,10 @@ joint's sign and strength, which the two fixed antagonist groups of the CPG cann
 synapses per DOF, c_i then s_i (all c, then all s), mixing the neuron's output with its quadrature
 so that each joint also gets its own phase (animata/control/cpg.py). With `skip` > 0 (config
 `ann.light_skip`) each output neuron also has one synapse from each sensor's S_L, past the hidden
-layer: its row is (hidden outputs, then S_L of each sensor, then the bias).
+layer: its row is (hidden outputs, then S_L of each sensor, then the bias). With `modulation`
+(config `cpg.phase_modulation` > 0) the ANN has one more output q_i per DOF, after the posture
+offsets, that shifts the quadrature synapse to s_i + m (2 q_i - 1): the sensors can change each
+joint's phase, not only its amplitude, rate and posture.
 """
 from __future__ import annotations
 
@@ -40,6 +43,7 @@ class Layout:
     posture: bool = False
     phase: bool = False
     skip: int = 0  # inputs that also reach the output layer directly (ann.light_skip: S_L of each sensor)
+    modulation: bool = False  # one ANN output per DOF shifting the quadrature synapse (cpg.phase_modulation)
 
     @property
     def n_inputs(self) -> int:
@@ -47,7 +51,7 @@ class Layout:
 
     @property
     def n_outputs(self) -> int:
-        return (3 if self.posture else 2) * self.n_dof
+        return (2 + self.posture + self.modulation) * self.n_dof
 
     @property
     def shapes(self) -> list[tuple[int, int]]:
@@ -83,8 +87,15 @@ class Layout:
         n = self.n_dof
         g = cpg.g_max * out[:, :n]
         b = cpg.b_min + (cpg.b_max - cpg.b_min) * out[:, n:2 * n]
-        o = cpg.posture * (2.0 * out[:, 2 * n:] - 1.0) if self.posture else None
+        o = cpg.posture * (2.0 * out[:, 2 * n:3 * n] - 1.0) if self.posture else None
         return g, b, o
+
+    def phase_shift(self, out: np.ndarray, cpg) -> np.ndarray | None:
+        """The quadrature synapses' shift m (2 q_i - 1) (rows, n_dof) from the ANN outputs q_i, or None."""
+        if not self.modulation:
+            return None
+        k = (2 + self.posture) * self.n_dof
+        return cpg.phase_modulation * (2.0 * out[:, k:k + self.n_dof] - 1.0)
 
     def unpack(self, genomes: np.ndarray) -> list[np.ndarray]:
         """(m, n_genes) -> per-layer weights (m, n_out, n_in + 1), views where possible."""
@@ -117,4 +128,4 @@ def layout_for(world: "World", cfg: "Config") -> Layout:
     """The controller layout of cfg for the world's creature (its sensors and DOFs)."""
     skip = world.n_sensors if cfg.ann.light_skip and cfg.ann.hidden else 0
     return Layout(world.n_sensors, world.n_dof, cfg.ann.hidden, cfg.cpg.motor_synapses, cfg.cpg.posture > 0,
-                  cfg.cpg.phase_synapses, skip)
+                  cfg.cpg.phase_synapses, skip, cfg.cpg.phase_modulation > 0)

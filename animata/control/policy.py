@@ -40,7 +40,7 @@ class Policy:
     def __init__(self, world: World, cfg: Config, rows: int):
         self.cfg = cfg
         self.layout = layout_for(world, cfg)
-        self.input_gain = np.array([cfg.ann.light_gain, 1.0, 1.0])  # per reading: S_L, S_I, S_P
+        self.input_gain = np.array([cfg.ann.light_gain, 1.0, cfg.ann.pressure_gain])  # per reading: S_L, S_I, S_P
         # ann.inputs = centred: each input minus its upright-rest value (S_I = 1, cos(theta_A) = 1)
         self.centred = cfg.ann.inputs == "centred"
         self.input_rest = np.array([0.0, 1.0, 0.0])
@@ -74,5 +74,8 @@ class Policy:
         self.last_outputs = out
         g, b, o = self.layout.cpg_parameters(out, self.cfg.cpg)
         if self.layout.phase:
+            shift = self.layout.phase_shift(out, self.cfg.cpg)
+            if shift is not None:  # the ANN moves each quadrature synapse s_i (cpg.phase_modulation)
+                motor = np.concatenate([motor[:, :self.layout.n_dof], motor[:, self.layout.n_dof:] + shift], axis=1)
             return self.cpg.step(g, b, rows, o, mix=motor)
         return self.cpg.step(g, b, rows, o) * motor

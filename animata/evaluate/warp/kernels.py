@@ -115,13 +115,15 @@ def cpg_torques(out: wp.array2d(dtype=wp.float32), genomes: wp.array2d(dtype=wp.
                 table: wp.array2d(dtype=wp.int32), n_inh: int,
                 a: wp.float32, tr: wp.float32, ta: wp.float32, h: wp.float32, substeps: int,
                 g_max: wp.float32, b_min: wp.float32, b_max: wp.float32, posture: wp.float32, has_posture: int,
+                modulation: wp.float32, has_modulation: int,
                 scale: wp.float32, quadrature_gain: wp.float32, n_dof: int, n_cre: int,
                 actuators: wp.array2d(dtype=wp.int32),
                 x: wp.array2d(dtype=wp.float32), z: wp.array2d(dtype=wp.float32),
                 y: wp.array2d(dtype=wp.float32), ctrl: wp.array2d(dtype=wp.float32)):
     """One row's CPG over one control period (eq. 6-8, explicit Euler substeps) and its torques.
 
-    synapse_kind: 0 = no motor synapses, 1 = one motor synapse per DOF, 2 = phase synapses (c, s)."""
+    synapse_kind: 0 = no motor synapses, 1 = one motor synapse per DOF, 2 = phase synapses (c, s).
+    has_posture / has_modulation: 0 or 1, the ANN outputs' layout (animata.control.controller.Layout)."""
     row = wp.tid()
     w = row // n_cre
     k = row - w * n_cre
@@ -146,8 +148,10 @@ def cpg_torques(out: wp.array2d(dtype=wp.float32), genomes: wp.array2d(dtype=wp.
         u = wp.max(x[row, i], wp.float32(0.0)) - z[row, i]
         if synapse_kind == 2:
             partner = (i + 1) % n_dof
-            u = (genomes[ind, synapse0 + i] * u
-                 + genomes[ind, synapse0 + n_dof + i] * (quadrature_gain * (z[row, i] - z[row, partner])))
+            s = genomes[ind, synapse0 + n_dof + i]
+            if has_modulation != 0:  # cpg.phase_modulation: the ANN shifts the quadrature synapse
+                s = s + modulation * (wp.float32(2.0) * out[row, (2 + has_posture) * n_dof + i] - wp.float32(1.0))
+            u = genomes[ind, synapse0 + i] * u + s * (quadrature_gain * (z[row, i] - z[row, partner]))
         u = u / scale
         if has_posture != 0:
             u = u + posture * (wp.float32(2.0) * out[row, 2 * n_dof + i] - wp.float32(1.0))

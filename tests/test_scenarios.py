@@ -1,6 +1,8 @@
 """The built-in scenarios: geometry as documented, S_P at known depths, finite and reproducible episodes."""
 from __future__ import annotations
 
+from pathlib import Path
+
 import mujoco
 import numpy as np
 import pytest
@@ -180,3 +182,38 @@ def test_scenario_toml_validation_of_the_new_fields():
         scenario_mod.parse({"name": "x", "patterns": [{"lights": [{"pos": [1, 0, 0], "falloff": -1}]}]}, "t")
     with pytest.raises(UserError, match="start_z"):
         scenario_mod.parse({"name": "x", "patterns": [{"start_z": "deep"}]}, "t")
+
+
+def _body_frame(pattern, point) -> np.ndarray:
+    """A world point (x, y) in the frame of a pattern's start: x ahead, y to the left."""
+    yaw = np.radians(pattern.yaw_deg)
+    d = np.asarray(point[:2], dtype=float) - np.asarray(pattern.start, dtype=float)
+    return np.array([np.cos(yaw) * d[0] + np.sin(yaw) * d[1], -np.sin(yaw) * d[0] + np.cos(yaw) * d[1]])
+
+
+def test_obstacle_course_needs_sight_and_its_held_out_placements_are_new():
+    """Seen from the creature, every training pattern puts the destination and the wall somewhere
+    else (so one open-loop route cannot serve them all), the wall blocks the straight way in three,
+    and the held-out file's placements are none of the training ones."""
+    course = scenario_mod.load("obstacle-course")
+    held = scenario_mod.load(str(Path(__file__).resolve().parents[1] / "examples" / "scenarios"
+                                 / "obstacle-course-heldout.toml"))
+    wall = course.obstacles[0]
+    assert wall.brightness < 0 and held.obstacles[0].pos == wall.pos and held.obstacles[0].size == wall.size
+
+    def placement(sc, pat):
+        return np.concatenate([_body_frame(pat, pat.lights[0].pos), _body_frame(pat, sc.obstacles[0].pos)])
+
+    train = [placement(course, p) for p in course.patterns]
+    assert len(train) == 4
+    for i in range(4):
+        for j in range(i + 1, 4):
+            assert np.linalg.norm(train[i] - train[j]) > 0.3
+    blocked = 0
+    for pat in course.patterns:
+        start, goal = np.array(pat.start), np.array(pat.lights[0].pos[:2])
+        t = (wall.pos[0] - start[0]) / (goal[0] - start[0])
+        blocked += abs(start[1] + t * (goal[1] - start[1]) - wall.pos[1]) < wall.size[1]
+    assert blocked >= 3
+    for pat in held.patterns:
+        assert min(np.linalg.norm(placement(held, pat) - t) for t in train) > 0.1

@@ -20,6 +20,7 @@ def run(args) -> int:
     if args.json:
         print(json.dumps(rows, indent=2))
     else:
+        width = max((len(r["name"]) for r in rows), default=0)
         for r in rows:
-            print(f"{r['name']:<10} {r['description']}")
+            print(f"{r['name']:<{width}} {r['description']}")
     return 0

@@ -215,6 +215,10 @@ def test_bench_reports_speed_scaling_and_agreement(warp_cache):
     assert a["genomes"] == 4 and a["same_device_identical"] is True
     assert a["fitness_max_rel_diff"] < 0.05 and a["fitness_spearman"] >= 0.8
     assert res["setup"]["device"] == "cpu" and res["setup"]["cuda_graph"] is False
+    from animata.evaluate.bench import run_bench
+    c = run_bench("ground", population=2, steps=5, threads=[1], repeat=1, naive_sims=2)
+    assert set(c) <= set(res), set(c) - set(res)  # the C bench's keys, and more
+    assert set(c["setup"]) - set(res["setup"]) <= {"threads", "threads_measured", "timestep", "integrator", "numpy"}
 
 
 def test_a_worlds_result_does_not_depend_on_the_worlds_beside_it(warp_cache):

@@ -8,7 +8,8 @@ The keys are the C bench's (animata.evaluate.bench) where they mean the same thi
   fluid forces, physics, fitness), a CUDA graph on a GPU.
 - naive_steps_per_s and c_engine_steps_per_s: MuJoCo's C engine on this machine's cores, the naive
   per-simulation loop and animata's batched evaluator, on the same genomes.
-- thread_scaling / thread_speedup: None (one device; see worlds_per_s instead).
+- thread_scaling / thread_speedup, the overlap figures and stages: None (one device, no C timers;
+  see worlds_per_s instead); results_identical_across_threads_and_overlap: two runs on the device.
 - worlds_per_s: closed-loop steps/s at each population of `scaling` (x the scenario's patterns).
 - paper_generation_s: 200 x 4 x 3000 steps at the rate measured with 200 individuals (else at
   the bench's population).
@@ -121,8 +122,19 @@ def run_warp_bench(scenario: str = "ground", population: int = 50, steps: int = 
         "worlds_per_s": worlds,
         "paper_generation_s": PAPER_STEPS_PER_GENERATION / paper_rate,
         "paper_run_100_generations_min": 100 * PAPER_STEPS_PER_GENERATION / paper_rate / 60,
+        "closed_loop_no_overlap_steps_per_s": None,  # the C engine's pipeline; nothing to overlap on a device
+        "overlap_speedup": None,
         "cpu_us_per_step": {"raw": 1e6 * cpu["raw"] / (nsim * steps), "closed_loop": 1e6 * cpu["closed"] / (nsim * steps),
                             "naive": 1e6 * naive_cpu},
+        # host CPU time per step: on a GPU the host only launches (a graph per control period)
+        "cpu_ratio_closed_to_raw": cpu["raw"] / cpu["closed"],
+        "cpu_speedup_vs_naive": naive_cpu / (cpu["closed"] / (nsim * steps)),
+        "stages": None,  # MuJoCo's C timers; MuJoCo Warp has none per stage
+        # wall time per step of the controller's kernels (closed loop minus physics alone)
+        "controller_us_per_step": 1e6 * (best["closed"] - best["raw"]) / (nsim * steps),
+        "controller_cpu_us_per_step": 1e6 * (cpu["closed"] - cpu["raw"]) / (nsim * steps),
+        "raw_replays_closed_loop": False,  # raw continues from the loop's end state, it is no replay
+        "results_identical_across_threads_and_overlap": identical,  # here: two runs on the same device
         "first_call_s": t_first,
         "closed_loop_episode_s": best["closed"],  # one whole evaluation of the bench's population
         "agreement": {"genomes": int(ok.sum()), "fitness_max_rel_diff": float(rel.max()) if rel.size else None,

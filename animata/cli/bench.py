@@ -7,7 +7,8 @@ import sys
 from animata.errors import UserError
 
 
-def _threads(values: list[str]) -> list[int]:
+def _positive_ints(values: list[str], option: str) -> list[int]:
+    """['1', '2,4'] -> [1, 2, 4]; anything else refused in one line naming the option."""
     out = []
     for v in values:
         for part in str(v).split(","):
@@ -15,9 +16,9 @@ def _threads(values: list[str]) -> list[int]:
                 try:
                     n = int(part)
                 except ValueError:
-                    raise UserError(f"--threads takes positive integers, got {part!r}") from None
+                    raise UserError(f"{option} takes positive integers, got {part!r}") from None
                 if n < 1:
-                    raise UserError(f"--threads takes positive integers, got {n}")
+                    raise UserError(f"{option} takes positive integers, got {n}")
                 out.append(n)
     return out
 
@@ -52,7 +53,7 @@ def run(args) -> int:
             raise UserError(f"--{name} must be >= 1")
     if args.population < 2:
         raise UserError("--population must be >= 2")
-    threads = _threads(args.threads) if args.threads else None
+    threads = _positive_ints(args.threads, "--threads") if args.threads else None
     from animata.cli.evolve import parse_set
     overrides = parse_set(args.set)
     from animata.evaluate.bench import bench_config, format_text, run_bench
@@ -66,27 +67,13 @@ def run(args) -> int:
     return 0
 
 
-def _populations(text: str) -> list[int]:
-    out = []
-    for part in str(text).split(","):
-        if part.strip():
-            try:
-                n = int(part)
-            except ValueError:
-                raise UserError(f"--scaling takes positive integers separated by commas, got {part!r}") from None
-            if n < 1:
-                raise UserError(f"--scaling takes positive integers, got {n}")
-            out.append(n)
-    return out
-
-
 def _run_warp(args, overrides: dict) -> int:
     from animata import config
     from animata.evaluate import warp
     warp.require()
     if args.scaling_steps < 1:
         raise UserError("--scaling-steps must be >= 1")
-    pops = _populations(args.scaling)
+    pops = _positive_ints([args.scaling], "--scaling")
     config.validate(config.build("paper", overrides={"run": {"engine": "warp", "device": args.device}}))
     from animata.evaluate.warp.bench import format_text, run_warp_bench
     res = run_warp_bench(args.scenario, args.population, args.steps, args.device, args.repeat, pops,

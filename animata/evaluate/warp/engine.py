@@ -85,12 +85,13 @@ class WarpSimulator:
             nconmax = nconmax or max(32, 4 * m.nbody)
             njmax = njmax or max(128, 4 * nconmax + 2 * m.njnt)
             self.d = mjw.put_data(m, d0, nworld=self.nworld, nconmax=nconmax, njmax=njmax)
-            self._tables(world, cfg)
-            self.fluid = DeviceFluid(*fluids(world), m)
+            water, air = fluids(world)
+            self._tables(world, cfg, water)
+            self.fluid = DeviceFluid(water, air, m)
         self.graph = None
 
     # -- constant tables -------------------------------------------------------------------------
-    def _tables(self, world: World, cfg: Config) -> None:
+    def _tables(self, world: World, cfg: Config, water) -> None:
         wp, lay = self.wp, self.layout
         n_pat, n_cre = len(self.patterns), world.n_creatures
         i32 = lambda a: wp.array(np.ascontiguousarray(a, dtype=np.int32))  # noqa: E731
@@ -129,7 +130,6 @@ class WarpSimulator:
         self.unstable = wp.zeros(self.nworld, dtype=wp.int32)
         self.genomes = wp.zeros((self.n_individuals, lay.n_genes), dtype=f32)
         sc = world.scenario
-        water, _ = fluids(world)
         self.has_water = int(water is not None and water.surface_z is not None)
         self.surface_z = float(water.surface_z) if self.has_water else 0.0
         self.rho_g = float(water.density * water.gravity) if self.has_water else 0.0

@@ -20,6 +20,7 @@ from animata import fitness as fitness_mod
 from animata.config import Config
 from animata.control.controller import layout_for
 from animata.control.cpg import QUADRATURE_GAIN, inhibitor_table, start_state
+from animata.errors import UserError
 from animata.evaluate.episode import EpisodeResult
 from animata.world.builder import World
 from animata.world.fluids import fluids
@@ -76,7 +77,11 @@ class WarpSimulator:
         m = world.model
         self.nq = m.nq
         with wp.ScopedDevice(self.device):
-            self.m = mjw.put_model(m)
+            try:
+                self.m = mjw.put_model(m)
+            except (NotImplementedError, ValueError) as e:  # a feature MuJoCo Warp does not have
+                raise UserError(f"MuJoCo Warp cannot run this world ({type(e).__name__}: {e}); "
+                                "use --engine local") from None
             self.m.opt.warn_overflow = 0  # overflows are read per world from d.overflow instead
             d0 = mujoco.MjData(m)
             d0.qpos[:] = world.initial_qpos(0)  # qpos0 may stack a swarm's creatures in one place

@@ -56,6 +56,15 @@ def bench_config(scenario: str = "ground", population: int = 50, steps: int = 20
     return config_mod.build("paper", overrides=ov)
 
 
+def bench_setup(scenario: str, population: int, steps: int, seed: int, overrides: dict | None):
+    """(config, world, patterns, first-generation genomes, simulations) of a bench run; both
+    engines' benches measure the same population."""
+    cfg = bench_config(scenario, population, steps, seed, overrides)
+    w = load_world(cfg)
+    patterns = list(range(len(w.scenario.patterns)))
+    return cfg, w, patterns, genomes_for(cfg, w, seed), population * len(patterns)
+
+
 def genomes_for(cfg: Config, world, seed: int) -> np.ndarray:
     """A first generation: genes ~ U[-init_range, init_range], as the GA starts."""
     n = layout_for(world, cfg).n_genes
@@ -237,11 +246,7 @@ def run_bench(scenario: str = "ground", population: int = 50, steps: int = 200,
     say = log or (lambda s: None)
     threads = sorted(set(threads or [1, os.cpu_count() or 1]))
     main = max(threads)
-    cfg = bench_config(scenario, population, steps, seed, overrides)
-    w = load_world(cfg)
-    patterns = list(range(len(w.scenario.patterns)))
-    genomes = genomes_for(cfg, w, seed)
-    nsim = population * len(patterns)
+    cfg, w, patterns, genomes, nsim = bench_setup(scenario, population, steps, seed, overrides)
     fluid = w.scenario.has_water or w.scenario.air_density > 0
 
     sims = {t: Simulator(w, cfg, nsim, t) for t in threads}

@@ -25,8 +25,8 @@ import time
 
 import numpy as np
 
-from animata.evaluate.bench import PAPER_STEPS_PER_GENERATION, bench_config, genomes_for, naive_steps_per_s
-from animata.world.load import load_world
+from animata.evaluate.bench import (PAPER_STEPS_PER_GENERATION, bench_config, bench_setup, genomes_for,
+                                    naive_steps_per_s)
 
 
 def spearman(a: np.ndarray, b: np.ndarray) -> float:
@@ -55,16 +55,12 @@ def run_warp_bench(scenario: str = "ground", population: int = 50, steps: int = 
     import mujoco
     import mujoco_warp
     device = resolve_device(device)
-    cfg = bench_config(scenario, population, steps, seed, overrides)
-    w = load_world(cfg)
-    patterns = list(range(len(w.scenario.patterns)))
-    genomes = genomes_for(cfg, w, seed)
-    nsim = population * len(patterns)
+    cfg, w, patterns, genomes, nsim = bench_setup(scenario, population, steps, seed, overrides)
     load0 = os.getloadavg()[0] if hasattr(os, "getloadavg") else None
 
     say(f"Warp engine on {device}: {nsim} worlds (compiles its kernels on first use)")
     sim = WarpSimulator(w, cfg, population, device)
-    t_first, _ = _timed(lambda: sim.run(genomes[:, :], 1))
+    t_first, _ = _timed(lambda: sim.run(genomes, 1))
     first = sim.run(genomes, steps)
     best = {"closed": np.inf, "raw": np.inf}
     cpu = {"closed": np.inf, "raw": np.inf}

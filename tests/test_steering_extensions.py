@@ -143,11 +143,16 @@ def test_a_posture_run_replays_to_the_fitness_it_was_selected_with(tmp_path):
         assert traj.meta["pattern_fitness"] == best["pattern_fitness"][p]
 
 
-def test_a_scenario_sets_its_own_config_defaults_and_the_command_line_wins():
+def test_a_scenario_sets_its_own_config_defaults_and_the_command_line_wins(tmp_path):
     from animata.world import scenario as scenario_mod
-    swarm, ground = scenario_mod.load("swarm"), scenario_mod.load("ground")
-    assert swarm.config == {"ann": {"light_gain": 8.0}} and ground.config == {}
-    assert config.build("quick", scenario_defaults=swarm.config).ann.light_gain == 8.0
+    # A scenario file's [config] table gives defaults; the built-in swarm no longer needs one
+    # (the default controller reads the light at gain 8 everywhere).
+    src = (scenario_mod.builtin_dir() / "swarm.toml").read_text()
+    path = tmp_path / "swarm-gain3.toml"
+    path.write_text(src.replace('name = "swarm"', 'name = "swarm-gain3"') + "\n[config.ann]\nlight_gain = 3.0\n")
+    swarm, ground, own = scenario_mod.load("swarm"), scenario_mod.load("ground"), scenario_mod.load(str(path))
+    assert swarm.config == {} and ground.config == {} and own.config == {"ann": {"light_gain": 3.0}}
+    assert config.build("quick", scenario_defaults=own.config).ann.light_gain == 3.0
     assert config.build("quick", scenario_defaults=ground.config).ann.light_gain == config.ANNSection().light_gain
-    given = config.build("quick", overrides={"ann": {"light_gain": 2.0}}, scenario_defaults=swarm.config)
+    given = config.build("quick", overrides={"ann": {"light_gain": 2.0}}, scenario_defaults=own.config)
     assert given.ann.light_gain == 2.0

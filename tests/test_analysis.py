@@ -187,7 +187,11 @@ def test_analyze_cli_json_and_text(tiny_swarm_run, capsys):
         for k in ("speed_bl_s", "toward_m", "heading_error_mean_deg", "body_wave", "duty_factor",
                   "obstacle_contact_events", "creature_contact_events", "cost_of_transport", "gait"):
             assert k in c
-    assert "swarm" in r
+    sw, toward = r["swarm"], [c["toward_bl"] for c in r["creatures"]]
+    assert sw["min_toward_bl"] == min(toward) and sw["creatures_closer"] == sum(t > 0 for t in toward)
+    # toward = (start distance - final distance) / body length, creature by creature
+    for c in r["creatures"]:
+        assert abs(c["toward_m"] - (c["start_distance_m"] - c["final_distance_m"])) < 1e-9
     assert main(["analyze", str(tiny_swarm_run), "--zero-optical"]) == 0
     text = capsys.readouterr().out
     assert "optical sensors zeroed" in text and "creature 3:" in text

@@ -424,6 +424,9 @@ def analyze_trajectory(traj, model, skip_s: float = metrics.GAIT_SKIP_S, min_med
             "creature_contact_events_total": int(sum(c["creature_contact_events"] for c in creatures)),
             "obstacle_contact_events_total": int(sum(c["obstacle_contact_events"] for c in creatures)),
             "mean_toward_bl": float(np.mean([c.get("toward_bl", math.nan) for c in creatures])),
+            # the least any creature gained: > 0 means every one ended closer than it started
+            "min_toward_bl": float(np.min([c.get("toward_bl", math.nan) for c in creatures])),
+            "creatures_closer": int(sum(c.get("toward_bl", math.nan) > 0 for c in creatures)),
             "mean_speed_bl_s": float(np.mean([c["speed_bl_s"] for c in creatures])),
             "gaits": [c["gait"] for c in creatures],
         }

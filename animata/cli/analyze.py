@@ -133,7 +133,8 @@ def text_report(r: dict) -> str:
         s = r["swarm"]
         lines.append(f"swarm: creature-creature contact events {s['creature_contact_events_total']}"
                      f" (frames {s['creature_contact_frames_total']}, each contact counted for both creatures),"
-                     f" mean toward destination {s['mean_toward_bl']:.2f} BL, gaits {s['gaits']}")
+                     f" mean toward destination {s['mean_toward_bl']:.2f} BL (least {s['min_toward_bl']:.2f};"
+                     f" {s['creatures_closer']} of {len(s['gaits'])} ended closer), gaits {s['gaits']}")
     return "\n".join(lines)
 
 

@@ -1,29 +1,63 @@
-"""The obstacle-course and shore figures of docs/results.md, from stored runs:
+"""The obstacle-course, shore and swarm figures of docs/results.md, from stored runs:
 
-    python examples/result_figures.py runs/course-s0 runs/shore-base-s0 docs/img
+    python examples/result_figures.py --course runs/course50-s0 --shore runs/shore-base-s0 \
+        --swarm runs/swarm-s0 --img docs/img
 
 Held-out obstacle-course placements, seeing against the optical sensors zeroed; shore pattern A,
-seeing S_P against S_P zeroed for the controller (20-s replays, as trained)."""
-import sys
+seeing S_P against S_P zeroed for the controller; the swarm at N = 4 and N = 8, seeing against
+blind to the others. Each is replayed at the length given (the runs' own by default)."""
+import argparse
 from pathlib import Path
 
 from animata.analysis.figures import paths_figure
 from animata.analysis.variants import replay_variant
 
-HELD_OUT = Path(__file__).resolve().parent / "scenarios" / "obstacle-course-heldout.toml"
+SCENARIOS = Path(__file__).resolve().parent / "scenarios"
+HELD_OUT = SCENARIOS / "obstacle-course-heldout.toml"
 
 
-def main(course: Path, shore: Path, img: Path) -> None:
+def course(run: Path, img: Path, steps: int) -> None:
     for p, name in enumerate(["H1", "H2", "H3"]):
-        m, t, _ = replay_variant(course, p, scenario=str(HELD_OUT), steps=1200)
-        mb, tb, _ = replay_variant(course, p, scenario=str(HELD_OUT), steps=1200, zero_optical=True)
+        m, t, _ = replay_variant(run, p, scenario=str(HELD_OUT), steps=steps)
+        mb, tb, _ = replay_variant(run, p, scenario=str(HELD_OUT), steps=steps, zero_optical=True)
         paths_figure([("seeing", m, t), ("optical sensors zeroed", mb, tb)], img / f"course_{name}.png",
-                     f"obstacle-course, held-out placement {name}: {course.name}, 20 s")
-    m, t, _ = replay_variant(shore, 0, steps=1200)
-    mz, tz, _ = replay_variant(shore, 0, steps=1200, zero_pressure=True)
+                     f"obstacle-course, held-out placement {name}: {run.name}, {steps / 60:.0f} s")
+
+
+def shore(run: Path, img: Path, steps: int) -> None:
+    m, t, _ = replay_variant(run, 0, steps=steps)
+    mz, tz, _ = replay_variant(run, 0, steps=steps, zero_pressure=True)
     paths_figure([("seeing S_P", m, t), ("S_P zeroed", mz, tz)], img / "shore_pressure_A.png",
-                 f"shore pattern A (land -> water), {shore.name}: 20 s")
+                 f"shore pattern A (land -> water), {run.name}: {steps / 60:.0f} s")
+
+
+def swarm(run: Path, img: Path, steps: int) -> None:
+    for scenario, p, tag in ((None, 0, "N4_A"), (str(SCENARIOS / "swarm-heldout.toml"), 0, "N4_H1"),
+                             (str(SCENARIOS / "swarm-8.toml"), 0, "N8_A")):
+        m, t, _ = replay_variant(run, p, scenario=scenario, steps=steps)
+        mb, tb, _ = replay_variant(run, p, scenario=scenario, steps=steps, blind_to_others=True)
+        paths_figure([("seeing", m, t), ("blind to the others", mb, tb)], img / f"swarm_{tag}.png",
+                     f"swarm {tag.replace('_', ', ')}: {run.name}, {steps / 60:.0f} s")
+
+
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--course", type=Path, help="an obstacle-course run")
+    ap.add_argument("--course-steps", type=int, default=3000)
+    ap.add_argument("--shore", type=Path, help="a shore run")
+    ap.add_argument("--shore-steps", type=int, default=1200)
+    ap.add_argument("--swarm", type=Path, help="a swarm run")
+    ap.add_argument("--swarm-steps", type=int, default=3000)
+    ap.add_argument("--img", type=Path, default=Path("docs/img"))
+    a = ap.parse_args(argv)
+    a.img.mkdir(parents=True, exist_ok=True)
+    if a.course:
+        course(a.course, a.img, a.course_steps)
+    if a.shore:
+        shore(a.shore, a.img, a.shore_steps)
+    if a.swarm:
+        swarm(a.swarm, a.img, a.swarm_steps)
 
 
 if __name__ == "__main__":
-    main(Path(sys.argv[1]), Path(sys.argv[2]), Path(sys.argv[3]))
+    main()

@@ -76,6 +76,12 @@ class EpisodeSection:
     substeps: int = 0  # physics steps per control period; 0 = the physics setting's
     integrator: str = ""  # "" = the physics setting's
     max_speed: float = 20.0  # body lengths/s; a sensor faster than this marks a simulation unstable
+    # Eq. (11) over windows of this many seconds: each window adds the sensors' net displacement
+    # along their axes at the window's start, divided by the control period. 0 = per control
+    # period, the literal reading. A creature circling on the spot earns its whole path under the
+    # literal reading and nothing over a window longer than one circle (docs/paper.md, "Circling
+    # on the spot"); a straight walk earns the same under both.
+    propulsion_window: float = 0.0
 
 
 @dataclass
@@ -245,6 +251,11 @@ def validate(cfg: Config) -> Config:
          f"at 60 Hz), got {cfg.episode.steps}")
     need(cfg.episode.control_hz > 0, f"episode.control_hz must be positive, got {cfg.episode.control_hz}")
     need(cfg.episode.max_speed > 0, f"episode.max_speed must be > 0, got {cfg.episode.max_speed}")
+    need(0.0 <= cfg.episode.propulsion_window <= 3600.0,
+         f"episode.propulsion_window must be in [0, 3600] seconds, got {cfg.episode.propulsion_window}")
+    need(cfg.episode.propulsion_window == 0.0 or cfg.run.engine != "warp",
+         "episode.propulsion_window is not supported by --engine warp yet (its fitness kernel sums eq. (11) "
+         "per control period): use --engine local or ray")
     need(cfg.episode.physics in PHYSICS_SETTINGS,
          f"episode.physics must be one of {', '.join(PHYSICS_SETTINGS)}, got {cfg.episode.physics!r}")
     need(cfg.episode.substeps >= 0, f"episode.substeps must be >= 0, got {cfg.episode.substeps}")
@@ -309,7 +320,8 @@ def build(preset: str = "paper", file: str | Path | None = None, overrides: dict
 LEGACY = {("ann", "light_gain"): 1.0, ("cpg", "posture"): 0.0, ("ann", "inputs"): "raw",
           ("cpg", "phase_synapses"): False, ("ga", "mutation"): "gene", ("ga", "mutation_genes"): 4.0,
           ("ann", "light_skip"): False, ("episode", "physics"): "standard",
-          ("run", "device"): "", ("ann", "pressure_gain"): 1.0, ("cpg", "phase_modulation"): 0.0}
+          ("run", "device"): "", ("ann", "pressure_gain"): 1.0, ("cpg", "phase_modulation"): 0.0,
+          ("episode", "propulsion_window"): 0.0}
 
 
 def from_dict(values: dict, source: str) -> Config:

@@ -45,3 +45,67 @@ def test_pattern_sum_of_products():
     V = np.array([[[2.0], [3.0], [1.0], [-1.0]]])
     L = np.array([[[10.0], [-1.0], [0.0], [-4.0]]])
     assert fitness.fitness(V, L)[0] == 2 * 10 - 3 + 0 + 4
+
+
+def _run_ground(window_s: float, steps: int = 120, seed: int = 3):
+    from animata.evaluate.bench import bench_setup
+    from animata.evaluate.episode import Simulator
+    cfg, w, patterns, genomes, nsim = bench_setup("ground", 3, steps, seed,
+                                                  {"episode": {"physics": "fast", "propulsion_window": window_s}})
+    sim = Simulator(w, cfg, nsim, nthread=1)
+    return sim, w, sim.run(genomes, patterns, steps)
+
+
+def test_a_one_period_propulsion_window_is_the_literal_sum_bit_for_bit():
+    _, _, lit = _run_ground(0.0)
+    _, w, one = _run_ground(1 / 60)
+    assert np.array_equal(lit.V, one.V) and np.array_equal(lit.fitness, one.fitness)
+    assert np.abs(lit.V).max() > 0.1  # the creatures moved
+
+
+def test_a_whole_episode_window_is_the_net_displacement_along_the_starting_axes():
+    import mujoco
+    steps = 120
+    sim, w, res = _run_ground(steps / 60, steps)
+    # independently: the sensors' poses at the start (a fresh MjData at each initial pose) and at
+    # the end (the batch's last state)
+    d = mujoco.MjData(w.model)
+    n_pat = len(w.scenario.patterns)
+    for s in range(sim.nsim):
+        d.qpos[:] = w.initial_qpos(s % n_pat)
+        d.qvel[:] = 0.0
+        mujoco.mj_forward(w.model, d)
+        sites = w.sensor_sites[0]
+        p0 = d.site_xpos[sites]
+        axis0 = d.site_xmat[sites].reshape(-1, 3, 3)[:, :, 0]  # the optical axis: the site's x
+        p1 = sim.site_xpos[s][sites]
+        want = float(((p1 - p0) * axis0).sum() / w.dt)
+        got = res.V.reshape(sim.nsim, -1)[s, 0]
+        assert abs(got - want) <= 1e-9 * max(1.0, abs(want)), (s, got, want)
+    # and it differs from the per-period sum (the bodies wiggle)
+    _, _, lit = _run_ground(0.0, steps)
+    assert not np.allclose(lit.V, res.V)
+
+
+def test_a_bad_propulsion_window_is_refused_in_one_line():
+    from animata import config
+    from animata.errors import UserError
+    with pytest.raises(UserError, match="propulsion_window"):
+        config.build("quick", overrides={"episode": {"propulsion_window": -1.0}})
+    with pytest.raises(UserError, match="not supported by --engine warp"):
+        config.build("quick", overrides={"episode": {"propulsion_window": 5.0}, "run": {"engine": "warp"}})
+
+
+def test_a_run_with_a_propulsion_window_replays_its_fitness_exactly(tmp_path):
+    import json
+    from animata import config
+    from animata.run import evolve
+    from animata.run.replay import replay_run
+    cfg = config.build("quick", overrides={"run": {"generations": 1, "seed": 2, "workers": 1},
+                                           "ga": {"population": 4, "elite": 1},
+                                           "episode": {"steps": 90, "propulsion_window": 0.5, "physics": "fast"}})
+    evolve(cfg, tmp_path / "r", progress=False)
+    best = json.loads((tmp_path / "r" / "best.json").read_text())
+    for p in range(4):
+        _, traj = replay_run(tmp_path / "r", p)
+        assert traj.meta["pattern_fitness"] == best["pattern_fitness"][p]

@@ -80,6 +80,11 @@ def limit_blas_threads(n: int = 1) -> bool:
     return done
 
 
+def propulsion_window_steps(cfg: Config, dt: float) -> int:
+    """Control periods per eq. (11) window (episode.propulsion_window); 1 = the literal sum."""
+    return max(1, int(round(cfg.episode.propulsion_window / dt)))
+
+
 @dataclass
 class EpisodeResult:
     fitness: np.ndarray  # (n_individuals,) eq. (13)
@@ -198,6 +203,13 @@ class Simulator:
         dt = w.dt
         speed_limit2 = (self.cfg.episode.max_speed * w.creature.length_m * dt) ** 2
         parts = split(self.nsim, n_cre, 2 if self.overlap and recorder is None else 1)
+        # Eq. (11) over windows of `window` control periods (episode.propulsion_window); 1 = the
+        # literal per-period sum, computed exactly as before.
+        window = propulsion_window_steps(self.cfg, dt)
+        if window > 1:
+            nsens = w.sensor_sites.shape[1]
+            win_pos = np.zeros((self.nsim, n_cre, nsens, 3))
+            win_axis = np.zeros((self.nsim, n_cre, nsens, 3))
         # Each part's own rows, as views: the part's arithmetic is the whole batch's, row by row.
         own = [(static[p.sims], [lw[p.rows] for lw in weights], self.motor[p.rows]) for p in parts]
 
@@ -223,8 +235,8 @@ class Simulator:
                 return e.ids
             return None
 
-        def account(i: int, pending, failed) -> None:
-            """Fitness terms of the control period that part i has just stepped."""
+        def account(i: int, t: int, pending, failed) -> None:
+            """Fitness terms of control period t that part i has just stepped."""
             p = parts[i]
             reading, pos0, axis0 = pending
             if failed is not None:
@@ -234,13 +246,19 @@ class Simulator:
             # MuJoCo did not flag: such an individual must not win on a huge finite V.
             jump = ((pos1 - pos0) ** 2).sum(axis=-1).max(axis=(1, 2))
             unstable[p.sims] |= jump > speed_limit2
-            V[p.sims] += fitness_mod.propulsive_velocity(pos0, pos1, axis0, dt)  # eq. (11)
+            if window <= 1:
+                V[p.sims] += fitness_mod.propulsive_velocity(pos0, pos1, axis0, dt)  # eq. (11)
+            else:
+                if t % window == 0:  # a window opens: where the sensors are and face
+                    win_pos[p.sims], win_axis[p.sims] = pos0, axis0
+                if (t + 1) % window == 0 or t + 1 == steps:  # it closes (the last one may be short)
+                    V[p.sims] += fitness_mod.propulsive_velocity(win_pos[p.sims], pos1, win_axis[p.sims], dt)
             L[p.sims] += fitness_mod.light_term(reading[..., 0])  # eq. (12)
 
         if len(parts) == 1:
             for t in range(steps):
                 pending = control(0, t)
-                account(0, pending, physics(0))
+                account(0, t, pending, physics(0))
                 if progress is not None:
                     progress(t + 1)
         else:
@@ -253,13 +271,13 @@ class Simulator:
                     pend1 = control(1, t)
                     failed0 = fut.result()
                     fut = pool.submit(physics, 1)
-                    account(0, pend0, failed0)
+                    account(0, t, pend0, failed0)
                     if t + 1 < steps:
                         pend0 = control(0, t + 1)
                     failed1 = fut.result()
                     if t + 1 < steps:
                         fut = pool.submit(physics, 0)
-                    account(1, pend1, failed1)
+                    account(1, t, pend1, failed1)
                     if progress is not None:
                         progress(t + 1)
         unstable |= (b.warning[:, :, _WARNING_COUNT] > 0).any(axis=1)

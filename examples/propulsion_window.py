@@ -1,0 +1,37 @@
+"""Re-score stored runs' best genomes under eq. (11) summed over windows (episode.propulsion_window):
+
+    python examples/propulsion_window.py runs/swarm-s0 runs/swarm-s1 runs/swarm-s2
+
+Each genome is replayed in its own scenario at its own episode length, once per window length;
+W = 0 is the literal per-period sum, so its fitness equals the run's (docs/paper.md, "Circling on
+the spot")."""
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from animata import config
+from animata.evaluate.episode import Simulator
+from animata.world.load import load_world
+
+WINDOWS_S = (0.0, 1.0, 2.5, 5.0, 10.0)
+
+
+def main(runs: list[str]) -> None:
+    for run in map(Path, runs):
+        best = json.loads((run / "best.json").read_text())
+        genome = np.array(best["genome"])[None]
+        cells = []
+        for win in WINDOWS_S:
+            cfg = config.from_dict(config.read_toml(run / "config.toml"), str(run / "config.toml"))
+            cfg.episode.propulsion_window = win
+            w = load_world(cfg)
+            patterns = list(range(len(w.scenario.patterns)))
+            r = Simulator(w, cfg, len(patterns), nthread=1).run(genome, patterns, cfg.episode.steps)
+            cells.append(f"W={win:g} s: f {r.fitness[0]:.3g}, V {r.V.sum():.0f}, L {r.L.sum():.0f}")
+        print(f"{run.name}: " + " | ".join(cells), flush=True)
+
+
+if __name__ == "__main__":
+    main(sys.argv[1:])

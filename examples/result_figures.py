@@ -1,7 +1,7 @@
 """The obstacle-course, shore and swarm figures of docs/results.md, from stored runs:
 
-    python examples/result_figures.py --course runs/course50-s0 --shore runs/shore-base-s0 \
-        --swarm runs/swarm-s0 --img docs/img
+    python examples/result_figures.py --course runs/course50-s1 --course-tag 50 --shore runs/shore-base-s0 \
+        --swarm runs/swarm-s1 --img docs/img
 
 Held-out obstacle-course placements, seeing against the optical sensors zeroed; shore pattern A,
 seeing S_P against S_P zeroed for the controller; the swarm at N = 4 and N = 8, seeing against
@@ -16,11 +16,11 @@ SCENARIOS = Path(__file__).resolve().parent / "scenarios"
 HELD_OUT = SCENARIOS / "obstacle-course-heldout.toml"
 
 
-def course(run: Path, img: Path, steps: int) -> None:
+def course(run: Path, img: Path, steps: int, tag: str = "") -> None:
     for p, name in enumerate(["H1", "H2", "H3"]):
         m, t, _ = replay_variant(run, p, scenario=str(HELD_OUT), steps=steps)
         mb, tb, _ = replay_variant(run, p, scenario=str(HELD_OUT), steps=steps, zero_optical=True)
-        paths_figure([("seeing", m, t), ("optical sensors zeroed", mb, tb)], img / f"course_{name}.png",
+        paths_figure([("seeing", m, t), ("optical sensors zeroed", mb, tb)], img / f"course{tag}_{name}.png",
                      f"obstacle-course, held-out placement {name}: {run.name}, {steps / 60:.0f} s")
 
 
@@ -44,6 +44,7 @@ def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--course", type=Path, help="an obstacle-course run")
     ap.add_argument("--course-steps", type=int, default=3000)
+    ap.add_argument("--course-tag", default="", help="file names course<TAG>_H1.png ...")
     ap.add_argument("--shore", type=Path, help="a shore run")
     ap.add_argument("--shore-steps", type=int, default=1200)
     ap.add_argument("--swarm", type=Path, help="a swarm run")
@@ -52,7 +53,7 @@ def main(argv=None) -> None:
     a = ap.parse_args(argv)
     a.img.mkdir(parents=True, exist_ok=True)
     if a.course:
-        course(a.course, a.img, a.course_steps)
+        course(a.course, a.img, a.course_steps, a.course_tag)
     if a.shore:
         shore(a.shore, a.img, a.shore_steps)
     if a.swarm:

@@ -22,13 +22,15 @@ def main(runs: list[str]) -> None:
     for run in map(Path, runs):
         best = json.loads((run / "best.json").read_text())
         genome = np.array(best["genome"])[None]
+        # one world and one simulator per run; Simulator.run reads the window from cfg each time
+        cfg = config.from_dict(config.read_toml(run / "config.toml"), str(run / "config.toml"))
+        w = load_world(cfg)
+        patterns = list(range(len(w.scenario.patterns)))
+        sim = Simulator(w, cfg, len(patterns), nthread=1)
         cells = []
         for win in WINDOWS_S:
-            cfg = config.from_dict(config.read_toml(run / "config.toml"), str(run / "config.toml"))
             cfg.episode.propulsion_window = win
-            w = load_world(cfg)
-            patterns = list(range(len(w.scenario.patterns)))
-            r = Simulator(w, cfg, len(patterns), nthread=1).run(genome, patterns, cfg.episode.steps)
+            r = sim.run(genome, patterns, cfg.episode.steps)
             cells.append(f"W={win:g} s: f {r.fitness[0]:.3g}, V {r.V.sum():.0f}, L {r.L.sum():.0f}")
         print(f"{run.name}: " + " | ".join(cells), flush=True)
 

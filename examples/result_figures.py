@@ -5,7 +5,8 @@
 
 Held-out obstacle-course placements, seeing against the optical sensors zeroed; shore pattern A,
 seeing S_P against S_P zeroed for the controller; the swarm at N = 4 and N = 8, seeing against
-blind to the others. Each is replayed at the length given (the runs' own by default)."""
+blind to the others. Each is replayed for --course-steps, --shore-steps or --swarm-steps control
+steps (default 3000, 1200 and 3000)."""
 import argparse
 from pathlib import Path
 

@@ -207,9 +207,8 @@ class Simulator:
         # literal per-period sum, computed exactly as before.
         window = propulsion_window_steps(self.cfg, dt)
         if window > 1:
-            nsens = w.sensor_sites.shape[1]
-            win_pos = np.zeros((self.nsim, n_cre, nsens, 3))
-            win_axis = np.zeros((self.nsim, n_cre, nsens, 3))
+            win_pos = np.zeros((self.nsim, n_cre, w.n_sensors, 3))
+            win_axis = np.zeros_like(win_pos)
         # Each part's own rows, as views: the part's arithmetic is the whole batch's, row by row.
         own = [(static[p.sims], [lw[p.rows] for lw in weights], self.motor[p.rows]) for p in parts]
 

@@ -128,6 +128,12 @@ class CPGSection:
     # phase, e.g. a standing wave on land and a travelling wave in water (animata/control/cpg.py).
     # Needs phase_synapses.
     phase_modulation: float = 0.0
+    # Extension (false = off): a second set of phase synapses (c_i, s_i) for the water. The joints
+    # mix each neuron's output by (1 - p) (land set) + p (water set), p the mean S_P of the sensors
+    # (0 in air, 1 under water), so the medium the head is in selects the body wave directly,
+    # as a drive level selects the gait in a salamander's spinal cord (docs/paper.md, "The
+    # pressure input's path to the CPG"). Needs phase_synapses.
+    medium_synapses: bool = False
 
 
 @dataclass
@@ -272,6 +278,11 @@ def validate(cfg: Config) -> Config:
     need(0.0 <= cfg.cpg.phase_modulation <= 5.0, f"cpg.phase_modulation must be in [0, 5], got {cfg.cpg.phase_modulation}")
     need(cfg.cpg.phase_modulation == 0.0 or cfg.cpg.phase_synapses,
          "cpg.phase_modulation > 0 needs cpg.phase_synapses = true (it shifts their quadrature synapse)")
+    need(not cfg.cpg.medium_synapses or cfg.cpg.phase_synapses,
+         "cpg.medium_synapses = true needs cpg.phase_synapses = true (it is a second set of them, for the water)")
+    need(not cfg.cpg.medium_synapses or cfg.run.engine != "warp",
+         "cpg.medium_synapses is not supported by --engine warp yet (its controller kernel has one set of "
+         "phase synapses): use --engine local or ray")
     need(0.0 < cfg.ann.pressure_gain <= 100.0, f"ann.pressure_gain must be in (0, 100], got {cfg.ann.pressure_gain}")
     need(cfg.cpg.dt_substeps >= 1, f"cpg.dt_substeps must be >= 1, got {cfg.cpg.dt_substeps}")
     need(cfg.sensors.omega_max > 0, f"sensors.omega_max must be > 0, got {cfg.sensors.omega_max}")
@@ -321,7 +332,7 @@ LEGACY = {("ann", "light_gain"): 1.0, ("cpg", "posture"): 0.0, ("ann", "inputs")
           ("cpg", "phase_synapses"): False, ("ga", "mutation"): "gene", ("ga", "mutation_genes"): 4.0,
           ("ann", "light_skip"): False, ("episode", "physics"): "standard",
           ("run", "device"): "", ("ann", "pressure_gain"): 1.0, ("cpg", "phase_modulation"): 0.0,
-          ("episode", "propulsion_window"): 0.0}
+          ("episode", "propulsion_window"): 0.0, ("cpg", "medium_synapses"): False}
 
 
 def from_dict(values: dict, source: str) -> Config:

@@ -2,7 +2,8 @@
 ann.pressure_gain scales S_P where the ANN reads it, cpg.phase_modulation lets an ANN output move
 each joint's quadrature synapse (so the medium can change the body wave's phase, not only its
 amplitude and rate), and `analyze --zero-pressure` replays a genome whose controller cannot tell
-water from air, while the trajectory keeps the true medium."""
+water from air, while the trajectory keeps the true medium. cpg.medium_synapses gives the joints a
+second set of phase synapses for the water, picked by the S_P the controller reads."""
 from __future__ import annotations
 
 import numpy as np
@@ -80,6 +81,51 @@ def test_pressure_gain_scales_what_the_ann_reads_of_s_p():
             outs.append(pol.last_outputs.copy())
         change[name] = np.abs(outs[1] - outs[0]).max()
     assert change["8"] > 3 * change["1"] > 0, change
+
+
+def _torques(world, cfg, genome, reading, steps=30, seed=3):
+    rng = np.random.default_rng(seed)
+    angle, omega = rng.normal(0, 0.2, (1, world.n_dof)), rng.normal(0, 1, (1, world.n_dof))
+    pol = Policy(world, cfg, 1)
+    w, mot = pol.controllers(genome[None], np.array([0]))
+    pol.reset()
+    return np.stack([pol.act(w, mot, reading, angle, omega) for _ in range(steps)])
+
+
+def test_medium_synapses_pick_the_land_set_in_air_and_the_water_set_under_water():
+    """A genome with two sets of phase synapses drives the joints exactly as the one-set genome with its
+    land set when the sensors read S_P = 0, and with its water set when they read S_P = 1, bit for bit;
+    the ANN's weights are the same genes in both layouts."""
+    cfg_med, cfg_one = _cfg(cpg__medium_synapses=True), _cfg()
+    world = load_world(cfg_one)
+    lay_med, lay_one = layout_for(world, cfg_med), layout_for(world, cfg_one)
+    n = world.n_dof
+    assert lay_med.n_genes == lay_one.n_genes + 2 * n and lay_med.n_ann_genes == lay_one.n_ann_genes
+    rng = np.random.default_rng(4)
+    ann_genes = rng.uniform(-1, 1, lay_one.n_ann_genes)
+    land, water = rng.uniform(-1, 1, 2 * n), rng.uniform(-1, 1, 2 * n)
+    g_med = np.concatenate([ann_genes, land, water])
+    dry = rng.uniform(0, 1, (1, world.n_sensors, 3))
+    dry[..., 2] = 0.0
+    wet = dry.copy()
+    wet[..., 2] = 1.0
+    for reading, chosen in ((dry, land), (wet, water)):
+        ref = _torques(world, cfg_one, np.concatenate([ann_genes, chosen]), reading)
+        got = _torques(world, cfg_med, g_med, reading)
+        assert np.array_equal(got, ref)
+    # the two media really drive the joints differently, and the default layout is unchanged
+    assert np.abs(_torques(world, cfg_med, g_med, dry) - _torques(world, cfg_med, g_med, wet)).max() > 0.05
+    assert layout_for(world, config.build("quick")).medium is False
+
+
+def test_medium_synapses_need_phase_synapses_and_are_off_for_old_runs():
+    from animata.errors import UserError
+    assert config.build("quick").cpg.medium_synapses is False
+    assert config.LEGACY[("cpg", "medium_synapses")] is False
+    with pytest.raises(UserError, match="medium_synapses = true needs cpg.phase_synapses"):
+        _cfg(cpg__medium_synapses=True, cpg__phase_synapses=False)
+    with pytest.raises(UserError, match="not supported by --engine warp"):
+        config.build("quick", overrides={"run": {"engine": "warp"}, "cpg": {"medium_synapses": True}})
 
 
 @pytest.fixture(scope="module")

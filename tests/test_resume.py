@@ -201,3 +201,25 @@ def test_resume_uses_the_runs_copy_of_a_scenario_file(tmp_path):
     r = animata(*args, "--generations", "4", "--out", part, "--resume")
     assert r.returncode == 0, r.stderr
     assert_same_run(part, whole, 4)
+
+
+def test_a_run_of_a_built_in_scenario_keeps_its_copy_and_replays_in_it(tmp_path):
+    """A run of a built-in scenario saves the built-in's text, and the run's world is built from that
+    copy: a later change to the built-in (here: the copy edited to stand for the old built-in)
+    does not move a run made before it."""
+    from animata import config
+    from animata.run.rundir import RunDir
+    from animata.world.scenario import builtin_dir
+    out = tmp_path / "run"
+    args = ["evolve", "shore", "--population", "4", "--generations", "1", "--steps", "10", "--workers", "1",
+            "--no-render", "--no-progress", "--out", out]
+    assert animata(*args).returncode == 0
+    text = (out / "scenario.toml").read_text()
+    assert text == (builtin_dir() / "shore.toml").read_text()
+    run = RunDir(out)
+    cfg = config.from_dict(config.read_toml(out / "config.toml"), "test")
+    assert run.scenario(cfg).patterns[1].start == pytest.approx([1.9, 0.0])
+    (out / "scenario.toml").write_text(text.replace("start = [1.9, 0.0]", "start = [2.6, 0.0]"))
+    assert run.scenario(cfg).patterns[1].start == pytest.approx([2.6, 0.0])
+    from animata.world.load import load_world
+    assert run.world(cfg).initial_qpos(1)[0] == pytest.approx(load_world(cfg).initial_qpos(1)[0] + 0.7)

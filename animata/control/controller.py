@@ -20,7 +20,9 @@ so that each joint also gets its own phase (animata/control/cpg.py). With `skip`
 layer: its row is (hidden outputs, then S_L of each sensor, then the bias). With `modulation`
 (config `cpg.phase_modulation` > 0) the ANN has one more output q_i per DOF, after the posture
 offsets, that shifts the quadrature synapse to s_i + m (2 q_i - 1): the sensors can change each
-joint's phase, not only its amplitude, rate and posture.
+joint's phase, not only its amplitude, rate and posture. With `medium` (config
+`cpg.medium_synapses`) the phase synapses come twice, the land set (c, s) then the water set
+(c, s), and the medium the sensors read selects between them (animata/control/policy.py).
 """
 from __future__ import annotations
 
@@ -44,6 +46,7 @@ class Layout:
     phase: bool = False
     skip: int = 0  # inputs that also reach the output layer directly (ann.light_skip: S_L of each sensor)
     modulation: bool = False  # one ANN output per DOF shifting the quadrature synapse (cpg.phase_modulation)
+    medium: bool = False  # a second set of phase synapses, for the water (cpg.medium_synapses)
 
     @property
     def n_inputs(self) -> int:
@@ -70,12 +73,12 @@ class Layout:
     @property
     def n_motor_genes(self) -> int:
         if self.phase:
-            return 2 * self.n_dof
+            return (4 if self.medium else 2) * self.n_dof
         return self.n_dof if self.motor else 0
 
     def motor_weights(self, genomes: np.ndarray) -> np.ndarray:
         """(m, n_dof) CPG-to-actuator synapses (ones when motor synapses are off); (m, 2 n_dof) phase
-        synapses with `phase`."""
+        synapses with `phase` (land then water, (m, 4 n_dof), with `medium`)."""
         if not self.motor and not self.phase:
             return np.ones((len(genomes), self.n_dof))
         return genomes[:, self.n_ann_genes:]
@@ -128,4 +131,5 @@ def layout_for(world: "World", cfg: "Config") -> Layout:
     """The controller layout of cfg for the world's creature (its sensors and DOFs)."""
     skip = world.n_sensors if cfg.ann.light_skip and cfg.ann.hidden else 0
     return Layout(world.n_sensors, world.n_dof, cfg.ann.hidden, cfg.cpg.motor_synapses, cfg.cpg.posture > 0,
-                  cfg.cpg.phase_synapses, skip, cfg.cpg.phase_modulation > 0)
+                  cfg.cpg.phase_synapses, skip, cfg.cpg.phase_modulation > 0,
+                  cfg.cpg.phase_synapses and cfg.cpg.medium_synapses)

@@ -58,6 +58,14 @@ class Policy:
         """Every row's CPG back to its start state."""
         self.cpg.reset(np.broadcast_to(self.x0, self.cpg.x.shape))
 
+    def medium_mix(self, motor: np.ndarray, reading: np.ndarray) -> np.ndarray:
+        """(n, 2 n_dof) phase synapses from the land and water sets (n, 4 n_dof): (1 - p) land + p water,
+        p = the mean S_P the controller reads (0 in air: the land set exactly; 1 under water: the
+        water set exactly). An S_P zeroed for the controller (analyze --zero-pressure) keeps the land set."""
+        k = 2 * self.layout.n_dof
+        p = reading[..., 2].reshape(len(motor), -1).mean(axis=1, keepdims=True)
+        return (1.0 - p) * motor[:, :k] + p * motor[:, k:]
+
     def act(self, weights: list[np.ndarray], motor: np.ndarray, reading: np.ndarray, angle: np.ndarray,
             omega: np.ndarray, rows: slice = slice(None)) -> np.ndarray:
         """Normalised torques (n, ndof) of the n rows `rows` from their readings (n, ..., 3) and joint
@@ -74,6 +82,8 @@ class Policy:
         self.last_outputs = out
         g, b, o = self.layout.cpg_parameters(out, self.cfg.cpg)
         if self.layout.phase:
+            if self.layout.medium:  # cpg.medium_synapses: the sensors' S_P picks land or water synapses
+                motor = self.medium_mix(motor, reading)
             shift = self.layout.phase_shift(out, self.cfg.cpg)
             if shift is not None:  # the ANN moves each quadrature synapse s_i (cpg.phase_modulation)
                 motor = np.concatenate([motor[:, :self.layout.n_dof], motor[:, self.layout.n_dof:] + shift], axis=1)

@@ -28,7 +28,6 @@ from animata.config import Config
 from animata.errors import UserError
 from animata.evaluate.episode import EpisodeResult
 from animata.world.builder import World
-from animata.world.load import is_scenario_file
 
 INSTALL_HINT = "the Ray engine needs Ray: pip install 'animata[ray]'"
 MAX_RETRIES = 3
@@ -77,9 +76,9 @@ def world_spec(world, cfg: Config) -> dict:
     """What an actor needs to rebuild `world`: config, scenario data, creature text, fingerprint."""
     spec = {"config": cfg.to_dict(), "creature_xml": world.creature.xml if cfg.run.creature else None,
             "creature_name": os.path.basename(world.creature.path or "creature.xml") if cfg.run.creature else None,
-            "scenario": None, "fingerprint": fingerprint(world)}
-    if is_scenario_file(cfg.run.scenario):
-        spec["scenario"] = dataclasses.asdict(world.scenario)
+            "scenario": dataclasses.asdict(world.scenario), "fingerprint": fingerprint(world)}
+    # the scenario as data, built-in ones too: a resumed run's world is its saved copy, which may
+    # differ from the built-in of the same name on the nodes
     return spec
 
 

@@ -5,7 +5,7 @@
     best.json          the best genome so far and what replays it
     generation0.json   the best of generation 0 (the baseline analysis compares with)
     creature.xml       the creature the run used, if given as a file
-    scenario.toml      the scenario file the run used, if given as a file
+    scenario.toml      the scenario the run used (a file's copy, or the built-in's text at the run's start)
     checkpoint.json/.npz   everything needed to resume bit for bit (animata.storage)
     run.lock           held by the process writing the run (animata.run.lock)
     summary.json       the closing summary (animata.cli.summary)
@@ -30,7 +30,7 @@ from animata.storage import (CHECKPOINT_JSON, CHECKPOINT_NPZ, NEXT_NPZ, atomic_w
                              nearest_existing, unwritable)
 from animata.world import scenario as scenario_mod
 from animata.world.builder import World
-from animata.world.load import is_scenario_file, load_world, scenario_for
+from animata.world.load import load_world, scenario_bytes, scenario_for
 
 CONFIG = "config.toml"
 HISTORY = "history.csv"
@@ -164,15 +164,14 @@ class RunDir:
 
     def start(self, cfg: Config, world: World, force: bool) -> None:
         """A new run: with force, remove the previous run's files (only those); then save the
-        config and the copies of a creature or scenario given as a file."""
+        config, the copy of a creature given as a file and the copy of the scenario (file or built-in)."""
         self.create()
         if force:
             for m in _RUN_FILES:
                 (self.path / m).unlink(missing_ok=True)
         if cfg.run.creature:
             atomic_write_text(self.path / CREATURE, world.creature.xml)
-        if is_scenario_file(cfg.run.scenario):
-            atomic_write(self.path / SCENARIO, Path(cfg.run.scenario).read_bytes())
+        atomic_write(self.path / SCENARIO, scenario_bytes(cfg.run.scenario))  # built-in or file
         atomic_write_text(self.config_file, cfg.to_toml())
 
     # -- after each generation ------------------------------------------------------------------

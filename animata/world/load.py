@@ -28,10 +28,20 @@ def creature_for(cfg: Config, saved: Path | None = None) -> CreatureInfo:
 
 
 def scenario_for(cfg: Config, saved: Path | None = None) -> scenario_mod.Scenario:
-    """The run's scenario: for a scenario given as a file, the saved copy (if any) wins."""
-    if saved is not None and is_scenario_file(cfg.run.scenario) and saved.is_file():
-        return scenario_mod.parse(config_mod.read_toml(saved), cfg.run.scenario)
+    """The run's scenario: the run's saved copy (if any) wins over the file or the built-in of that
+    name, so that a run replays and resumes in the world it was made in even after a built-in
+    scenario changes (runs made before built-ins were copied have no copy and read the built-in)."""
+    if saved is not None and saved.is_file():
+        src = cfg.run.scenario if is_scenario_file(cfg.run.scenario) else f"scenario {cfg.run.scenario}"
+        return scenario_mod.parse(config_mod.read_toml(saved), src)
     return scenario_mod.load(cfg.run.scenario)
+
+
+def scenario_bytes(name_or_path: str) -> bytes:
+    """The text of a scenario file, or of the built-in scenario of that name (what a run saves)."""
+    if is_scenario_file(name_or_path):
+        return Path(name_or_path).read_bytes()
+    return (scenario_mod.builtin_dir() / f"{name_or_path}.toml").read_bytes()
 
 
 def load_world(cfg: Config, creature_copy: Path | None = None, scenario_copy: Path | None = None) -> World:

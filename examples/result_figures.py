@@ -3,14 +3,15 @@
     python examples/result_figures.py --course runs/course50-s1 --course-tag 50 --shore runs/shore-base-s0 \
         --swarm runs/swarm-s1 --img docs/img
 
-Held-out obstacle-course placements, seeing against the optical sensors zeroed; shore pattern A,
-seeing S_P against S_P zeroed for the controller; the swarm at N = 4 and N = 8, seeing against
+Held-out obstacle-course placements, seeing against the optical sensors zeroed; shore patterns A
+and B, seeing S_P against S_P zeroed for the controller (paths, and the spine's wave through the
+media); the swarm at N = 4 and N = 8, seeing against
 blind to the others. Each is replayed for --course-steps, --shore-steps or --swarm-steps control
 steps (default 3000, 1200 and 3000)."""
 import argparse
 from pathlib import Path
 
-from animata.analysis.figures import paths_figure
+from animata.analysis.figures import medium_wave_figure, paths_figure
 from animata.analysis.variants import replay_variant
 
 SCENARIOS = Path(__file__).resolve().parent / "scenarios"
@@ -25,11 +26,15 @@ def course(run: Path, img: Path, steps: int, tag: str = "") -> None:
                      f"obstacle-course, held-out placement {name}: {run.name}, {steps / 60:.0f} s")
 
 
-def shore(run: Path, img: Path, steps: int) -> None:
-    m, t, _ = replay_variant(run, 0, steps=steps)
-    mz, tz, _ = replay_variant(run, 0, steps=steps, zero_pressure=True)
-    paths_figure([("seeing S_P", m, t), ("S_P zeroed", mz, tz)], img / "shore_pressure_A.png",
-                 f"shore pattern A (land -> water), {run.name}: {steps / 60:.0f} s")
+def shore(run: Path, img: Path, steps: int, tag: str = "") -> None:
+    for p, name, way in ((0, "A", "land -> water"), (1, "B", "water -> land")):
+        m, t, _ = replay_variant(run, p, steps=steps)
+        mz, tz, _ = replay_variant(run, p, steps=steps, zero_pressure=True)
+        paths_figure([("seeing S_P", m, t), ("S_P zeroed", mz, tz)], img / f"shore{tag}_pressure_{name}.png",
+                     f"shore pattern {name} ({way}), {run.name}: {steps / 60:.0f} s")
+        medium_wave_figure([("seeing S_P", t), ("S_P zeroed for the controller", tz)],
+                           img / f"shore{tag}_wave_{name}.png",
+                           f"shore pattern {name} ({way}), {run.name}: lateral spine angles and the head's medium")
 
 
 def swarm(run: Path, img: Path, steps: int) -> None:
@@ -48,6 +53,7 @@ def main(argv=None) -> None:
     ap.add_argument("--course-tag", default="", help="file names course<TAG>_H1.png ...")
     ap.add_argument("--shore", type=Path, help="a shore run")
     ap.add_argument("--shore-steps", type=int, default=1200)
+    ap.add_argument("--shore-tag", default="", help="file names shore<TAG>_pressure_A.png, shore<TAG>_wave_A.png ...")
     ap.add_argument("--swarm", type=Path, help="a swarm run")
     ap.add_argument("--swarm-steps", type=int, default=3000)
     ap.add_argument("--img", type=Path, default=Path("docs/img"))
@@ -56,7 +62,7 @@ def main(argv=None) -> None:
     if a.course:
         course(a.course, a.img, a.course_steps, a.course_tag)
     if a.shore:
-        shore(a.shore, a.img, a.shore_steps)
+        shore(a.shore, a.img, a.shore_steps, a.shore_tag)
     if a.swarm:
         swarm(a.swarm, a.img, a.swarm_steps)
 

@@ -153,3 +153,25 @@ def test_zero_pressure_blinds_the_controller_not_the_record(tiny_shore_run, caps
     r = json.loads(capsys.readouterr().out)
     assert r["zero_pressure"] is True and r["fitness_check"] == "not comparable"
     assert r["creatures"][0]["media"]["water"]["fraction_of_time"] > 0.5
+
+
+def test_the_wave_figure_shows_the_heads_true_medium(tiny_shore_run, tmp_path):
+    """The kymograph's medium band is the head's true S_P: all water (blue) for pattern B, which
+    starts afloat, all land (tan) for the 1-s pattern A on the beach, and it stays the true
+    medium when the controller's S_P is zeroed."""
+    import matplotlib.image as mpimg
+    from animata.analysis.figures import medium_wave_figure
+    from animata.analysis.variants import replay_variant
+
+    def share(png, rgb):
+        img = mpimg.imread(png)[..., :3]
+        return float(np.mean(np.all(np.abs(img - np.array(rgb)) < 0.02, axis=-1)))
+    blue, tan = (0.122, 0.467, 0.706), (0.824, 0.706, 0.549)
+    shares = {}
+    for p in (0, 1):
+        _, t, _ = replay_variant(tiny_shore_run, p)
+        _, tz, _ = replay_variant(tiny_shore_run, p, zero_pressure=True)
+        png = medium_wave_figure([("seeing", t), ("zeroed", tz)], tmp_path / f"w{p}.png", "t")
+        shares[p] = share(png, blue), share(png, tan)
+    assert shares[0][0] == 0 and shares[0][1] > 0.01, shares  # A: land only
+    assert shares[1][1] == 0 and shares[1][0] > 0.01, shares  # B: water only

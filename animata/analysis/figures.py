@@ -107,3 +107,34 @@ def spine_figure(traj, path: Path, title: str = "", seconds: float = 4.0, skip_s
     ax.set_xlabel("time (s)")
     ax.set_title(title or "lateral spine angles, head (top) to tail", fontsize=10)
     return _save(plt, fig, path)
+
+
+def medium_wave_figure(entries: list[tuple[str, object]], path: Path, title: str = "") -> Path:
+    """The body wave through the media: per entry (label, trajectory) one panel of creature 0's lateral
+    spine hinges, head (top) to tail, over the whole episode, as colour (a travelling wave is a set
+    of slanted stripes, a standing wave vertical ones), with the head's true medium (S_P) as a band
+    above it: blue under water, tan on land."""
+    from matplotlib.colors import ListedColormap
+    from animata.analysis.gait import _spine_lateral
+    plt = _plt()
+    fig, axes = plt.subplots(len(entries), 1, figsize=(8.0, 1.0 + 1.9 * len(entries)), dpi=100, squeeze=False)
+    medium_cmap = ListedColormap(["tan", "tab:blue"])
+    for ax, (label, traj) in zip(axes[:, 0], entries):
+        idx = _spine_lateral(list(traj.meta["dof_joints"]))
+        ang = np.degrees(traj.joint_angle[:, 0][:, idx]).T  # (joints, T)
+        t0, t1 = float(traj.time[0]), float(traj.time[-1])
+        lim = max(float(np.percentile(np.abs(ang), 99)), 1.0)
+        n = ang.shape[0]
+        im = ax.imshow(ang, aspect="auto", cmap="coolwarm", vmin=-lim, vmax=lim, interpolation="nearest",
+                       extent=(t0, t1, n - 0.5, -0.5))
+        wet = (traj.sensors[:, 0, :, 2].mean(axis=1) > 0.5).astype(float)[None, :]
+        ax.imshow(wet, aspect="auto", cmap=medium_cmap, vmin=0, vmax=1, interpolation="nearest",
+                  extent=(t0, t1, -0.5, -1.5))
+        ax.set_ylim(n - 0.5, -1.5)
+        ax.set_yticks([-1, 0, n - 1], ["medium", "spine1 (head)", f"spine{n}"], fontsize=7)
+        ax.set_title(label, fontsize=9, loc="left")
+        fig.colorbar(im, ax=ax, pad=0.01, fraction=0.03).set_label("deg", fontsize=7)
+    axes[-1, 0].set_xlabel("time (s)")
+    if title:
+        fig.suptitle(title, fontsize=10)
+    return _save(plt, fig, path)

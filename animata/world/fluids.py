@@ -12,7 +12,7 @@ def fluids(world: World):
     bodies = world.creature_bodies.ravel().tolist()
     if world.scenario.has_water:
         from animata.world.water import Water
-        return Water(world.model, world.scenario.water_surface, bodies=bodies), None
+        return Water(world.model, world.scenario.water_surface, world.scenario.water_density, bodies=bodies), None
     if world.scenario.air_density > 0:
         from animata.world.air import Air
         return None, Air(world.model, bodies, density=world.scenario.air_density)

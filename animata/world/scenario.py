@@ -61,6 +61,9 @@ class Scenario:
     floor_friction: float = 1.0
     floor_size: float = 200.0
     water_surface: float | None = None
+    # kg/m^3. The creature's bodies are 1000 (the paper's), so 1000 makes it exactly neutral: under
+    # water its feet press on nothing and it cannot walk on the bottom (docs/water.md).
+    water_density: float = 1000.0
     terrain: list[Solid] = field(default_factory=list)
     n_creatures: int = 1
     spacing: float = 1.5  # body lengths: between neighbours (row) or the ring's radius (ring)
@@ -84,7 +87,8 @@ class Scenario:
 
 
 _TOP = {"name", "description", "world", "creatures", "patterns", "obstacles", "config"}
-_WORLD = {"gravity", "air_density", "air_viscosity", "floor", "floor_friction", "floor_size", "water_surface", "terrain"}
+_WORLD = {"gravity", "air_density", "air_viscosity", "floor", "floor_friction", "floor_size", "water_surface", "water_density",
+          "terrain"}
 _CREATURES = {"count", "layout", "spacing", "perceive_brightness", "perceive_radius"}
 _PATTERN = {"name", "start", "start_z", "yaw_deg", "lights"}
 _LIGHT = {"pos", "brightness", "falloff"}
@@ -165,6 +169,10 @@ def parse(data: dict, src: str) -> Scenario:
         if sc.floor and sc.water_surface <= 0:
             raise UserError(f"{src}: 'world.water_surface' = {sc.water_surface:g} is not above the floor "
                             "(z = 0): there would be no water; raise it or drop it")
+    if "water_density" in w:
+        sc.water_density = _num(w["water_density"], "world.water_density", src)
+        if not 100.0 <= sc.water_density <= 5000.0:
+            raise UserError(f"{src}: 'world.water_density' must be in [100, 5000] kg/m^3, got {sc.water_density:g}")
     sc.terrain = [_solid(t, f"world.terrain[{i}]", src) for i, t in enumerate(w.get("terrain", []))]
     c = data.get("creatures", {})
     _keys(c, _CREATURES, "creatures", src)

@@ -3,6 +3,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import tomllib
+
 import mujoco
 import numpy as np
 import pytest
@@ -217,3 +219,31 @@ def test_obstacle_course_needs_sight_and_its_held_out_placements_are_new():
     assert blocked >= 3
     for pat in held.patterns:
         assert min(np.linalg.norm(placement(held, pat) - t) for t in train) > 0.1
+
+
+def test_water_density_scales_the_buoyancy_and_is_validated(creature):
+    """world.water_density: the lift on the resting, fully submerged creature of the water scenario is
+    rho g V, so 950 kg/m^3 gives exactly 0.95 of the default 1000 (at which it balances the
+    creature's weight: the paper's bodies are 1000 kg/m^3). Out-of-range values are refused."""
+    from animata.world.fluids import fluids
+    text = (Path(scenario_mod.__file__).resolve().parent.parent / "scenarios" / "water.toml").read_text()
+    lift = {}
+    for rho in (1000.0, 950.0):
+        data = tomllib.loads(text)
+        if rho != 1000.0:
+            data["world"]["water_density"] = rho
+        w = build_world(scenario_mod.parse(data, "t"), creature)
+        water, _ = fluids(w)
+        assert water.density == rho
+        d = mujoco.MjData(w.model)
+        d.qpos[:] = w.initial_qpos(0)
+        mujoco.mj_forward(w.model, d)
+        f = water.forces(d.geom_xpos[None], d.geom_xmat[None], d.xpos[None], d.cvel[None], d.subtree_com[None],
+                         xipos=d.xipos[None])
+        lift[rho] = float(f[0, :, 2].sum())
+        weight = float(w.model.body_mass[w.creature_bodies[0]].sum()) * 9.81
+    assert lift[950.0] / lift[1000.0] == pytest.approx(0.95, rel=1e-9)
+    assert lift[1000.0] == pytest.approx(weight, rel=0.02)
+    with pytest.raises(UserError, match="water_density"):
+        scenario_mod.parse({"name": "x", "world": {"water_surface": 1.0, "water_density": 50.0},
+                            "patterns": [{"lights": []}]}, "t")

@@ -109,32 +109,67 @@ def spine_figure(traj, path: Path, title: str = "", seconds: float = 4.0, skip_s
     return _save(plt, fig, path)
 
 
-def medium_wave_figure(entries: list[tuple[str, object]], path: Path, title: str = "") -> Path:
-    """The body wave through the media: per entry (label, trajectory) one panel of creature 0's lateral
-    spine hinges, head (top) to tail, over the whole episode, as colour (a travelling wave is a set
-    of slanted stripes, a standing wave vertical ones), with the head's true medium (S_P) as a band
-    above it: blue under water, tan on land."""
+def _longest_stretch(mask: np.ndarray) -> tuple[int, int] | None:
+    """[a, b) of the longest run of True in mask, or None."""
+    best, a = None, None
+    for k, v in enumerate(np.append(mask, False)):
+        if v and a is None:
+            a = k
+        elif not v and a is not None:
+            if best is None or k - a > best[1] - best[0]:
+                best = (a, k)
+            a = None
+    return best
+
+
+def medium_wave_figure(entries: list[tuple[str, object]], path: Path, title: str = "", zoom_s: float = 2.0) -> Path:
+    """The body wave through the media: per entry (label, trajectory) one row. On the left, creature 0's
+    lateral spine hinges, head (top) to tail, over the whole episode, each about its 1-s running
+    mean, as colour, with the head's true medium (S_P) as a band above it (blue under water, tan on
+    land). On the right, `zoom_s` seconds from the middle of the longest stretch on land and in
+    water: a travelling wave is a set of slanted stripes, a standing wave vertical ones."""
     from matplotlib.colors import ListedColormap
     from animata.analysis.gait import _spine_lateral
     plt = _plt()
-    fig, axes = plt.subplots(len(entries), 1, figsize=(8.0, 1.0 + 1.9 * len(entries)), dpi=100, squeeze=False)
+    fig, axes = plt.subplots(len(entries), 3, figsize=(10.0, 1.0 + 2.0 * len(entries)), dpi=100, squeeze=False,
+                             gridspec_kw={"width_ratios": [4, 1.2, 1.2]})
     medium_cmap = ListedColormap(["tan", "tab:blue"])
-    for ax, (label, traj) in zip(axes[:, 0], entries):
+    for row, (label, traj) in zip(axes, entries):
         idx = _spine_lateral(list(traj.meta["dof_joints"]))
         ang = np.degrees(traj.joint_angle[:, 0][:, idx]).T  # (joints, T)
-        t0, t1 = float(traj.time[0]), float(traj.time[-1])
+        # each joint about its 1-s running mean: the posture offsets (a held bend) would hide the wave
+        k = max(int(round(traj.fps)), 1)
+        pad = np.pad(ang, ((0, 0), (k // 2, k - 1 - k // 2)), mode="edge")
+        ang = ang - np.stack([np.convolve(r, np.ones(k) / k, mode="valid") for r in pad])
+        t = np.asarray(traj.time, dtype=float)
         lim = max(float(np.percentile(np.abs(ang), 99)), 1.0)
         n = ang.shape[0]
+        wet = traj.sensors[:, 0, :, 2].mean(axis=1) > 0.5
+        ax = row[0]
         im = ax.imshow(ang, aspect="auto", cmap="coolwarm", vmin=-lim, vmax=lim, interpolation="nearest",
-                       extent=(t0, t1, n - 0.5, -0.5))
-        wet = (traj.sensors[:, 0, :, 2].mean(axis=1) > 0.5).astype(float)[None, :]
-        ax.imshow(wet, aspect="auto", cmap=medium_cmap, vmin=0, vmax=1, interpolation="nearest",
-                  extent=(t0, t1, -0.5, -1.5))
+                       extent=(t[0], t[-1], n - 0.5, -0.5))
+        ax.imshow(wet.astype(float)[None, :], aspect="auto", cmap=medium_cmap, vmin=0, vmax=1,
+                  interpolation="nearest", extent=(t[0], t[-1], -0.5, -1.5))
+        ax.set_xlim(t[0], t[-1])
         ax.set_ylim(n - 0.5, -1.5)
         ax.set_yticks([-1, 0, n - 1], ["medium", "spine1 (head)", f"spine{n}"], fontsize=7)
         ax.set_title(label, fontsize=9, loc="left")
-        fig.colorbar(im, ax=ax, pad=0.01, fraction=0.03).set_label("deg", fontsize=7)
-    axes[-1, 0].set_xlabel("time (s)")
+        for zax, name, mask in ((row[1], "land", ~wet), (row[2], "water", wet)):
+            st = _longest_stretch(mask)
+            zax.set_yticks([])
+            if st is None or (st[1] - st[0]) < zoom_s * traj.fps:
+                zax.text(0.5, 0.5, f"no {zoom_s:g} s on {name}" if name == "land" else f"no {zoom_s:g} s in water",
+                         ha="center", va="center", fontsize=8, transform=zax.transAxes)
+                zax.set_xticks([])
+                continue
+            mid, half = (st[0] + st[1]) // 2, int(zoom_s * traj.fps / 2)
+            a, b = mid - half, mid + half
+            zax.imshow(ang[:, a:b], aspect="auto", cmap="coolwarm", vmin=-lim, vmax=lim, interpolation="nearest",
+                       extent=(t[a], t[b - 1], n - 0.5, -0.5))
+            zax.set_title(f"{name}, {t[a]:.1f}-{t[b - 1]:.1f} s", fontsize=8)
+        fig.colorbar(im, ax=row[2], pad=0.02, fraction=0.08).set_label("deg about 1-s mean", fontsize=7)
+    for ax in axes[-1]:
+        ax.set_xlabel("time (s)")
     if title:
         fig.suptitle(title, fontsize=10)
     return _save(plt, fig, path)

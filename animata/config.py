@@ -280,9 +280,6 @@ def validate(cfg: Config) -> Config:
          "cpg.phase_modulation > 0 needs cpg.phase_synapses = true (it shifts their quadrature synapse)")
     need(not cfg.cpg.medium_synapses or cfg.cpg.phase_synapses,
          "cpg.medium_synapses = true needs cpg.phase_synapses = true (it is a second set of them, for the water)")
-    need(not cfg.cpg.medium_synapses or cfg.run.engine != "warp",
-         "cpg.medium_synapses is not supported by --engine warp yet (its controller kernel has one set of "
-         "phase synapses): use --engine local or ray")
     need(0.0 < cfg.ann.pressure_gain <= 100.0, f"ann.pressure_gain must be in (0, 100], got {cfg.ann.pressure_gain}")
     need(cfg.cpg.dt_substeps >= 1, f"cpg.dt_substeps must be >= 1, got {cfg.cpg.dt_substeps}")
     need(cfg.sensors.omega_max > 0, f"sensors.omega_max must be > 0, got {cfg.sensors.omega_max}")
@@ -319,6 +316,10 @@ def build(preset: str = "paper", file: str | Path | None = None, overrides: dict
     cfg = apply(Config(), PRESETS[preset], f"preset {preset}")
     if scenario_defaults:
         apply(cfg, scenario_defaults, "scenario [config]")
+        # a scenario's second set of phase synapses (the shore's) has nothing to act on in a controller
+        # without phase synapses (the literal one): it is dropped there, not refused
+        if not cfg.cpg.phase_synapses:
+            cfg.cpg.medium_synapses = False
     if file is not None:
         apply(cfg, read_toml(file), str(file))
     if overrides:

@@ -124,8 +124,15 @@ def test_medium_synapses_need_phase_synapses_and_are_off_for_old_runs():
     assert config.LEGACY[("cpg", "medium_synapses")] is False
     with pytest.raises(UserError, match="medium_synapses = true needs cpg.phase_synapses"):
         _cfg(cpg__medium_synapses=True, cpg__phase_synapses=False)
-    with pytest.raises(UserError, match="not supported by --engine warp"):
-        config.build("quick", overrides={"run": {"engine": "warp"}, "cpg": {"medium_synapses": True}})
+
+
+def test_the_shore_defaults_to_medium_synapses_and_literal_drops_them():
+    from animata.world import scenario as scenario_mod
+    defaults = scenario_mod.load("shore").config
+    assert config.build("quick", overrides={"run": {"scenario": "shore"}}, scenario_defaults=defaults).cpg.medium_synapses
+    lit = config.build("literal", overrides={"run": {"scenario": "shore"}}, scenario_defaults=defaults)
+    assert lit.cpg.medium_synapses is False and lit.cpg.phase_synapses is False
+    assert not config.build("quick", scenario_defaults=scenario_mod.load("ground").config).cpg.medium_synapses
 
 
 @pytest.fixture(scope="module")

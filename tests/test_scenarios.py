@@ -1,9 +1,8 @@
 """The built-in scenarios: geometry as documented, S_P at known depths, finite and reproducible episodes."""
 from __future__ import annotations
 
-from pathlib import Path
-
 import tomllib
+from pathlib import Path
 
 import mujoco
 import numpy as np

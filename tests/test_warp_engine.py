@@ -71,9 +71,12 @@ def _both(scenario: str, genomes: np.ndarray, steps: int, cfg, world):
     return rw, rc, np.array(qw), np.array(qc)
 
 
-@pytest.mark.parametrize("scenario", ["ground", "water"])
-def test_trajectory_matches_the_c_engine_over_the_first_second(warp_cache, scenario):
-    cfg, world = _world(scenario)
+@pytest.mark.parametrize("scenario,overrides", [("ground", None), ("water", None),
+                                                ("shore", {"cpg": {"medium_synapses": True}})])
+def test_trajectory_matches_the_c_engine_over_the_first_second(warp_cache, scenario, overrides):
+    """shore with cpg.medium_synapses: pattern A on land runs the land set of phase synapses, B afloat
+    the water set; a kernel that mixed them otherwise would part from the C engine at once."""
+    cfg, world = _world(scenario, overrides)
     rw, rc, qw, qc = _both(scenario, _genomes(cfg, world, 1, 3), 60, cfg, world)
     assert qw.shape == qc.shape == (60, len(world.scenario.patterns), world.model.nq)
     root = np.abs(qw[:, :, :3] - qc[:, :, :3]).max()
@@ -83,7 +86,12 @@ def test_trajectory_matches_the_c_engine_over_the_first_second(warp_cache, scena
     moved = np.abs(qc[-1, :, :3] - qc[0, :, :3]).max()
     assert moved > 10 * root  # the bodies really moved: agreement is not two resting creatures
     assert not rw.unstable.any() and not rc.unstable.any()
-    np.testing.assert_allclose(rw.fitness, rc.fitness, rtol=0.05)
+    if scenario == "shore":
+        # the two patterns' propulsion nearly cancels in this genome's 1-s sum (5.7 and -4.0), which
+        # magnifies the land contact's 1 % into the total: compare each pattern's V
+        np.testing.assert_allclose(rw.V, rc.V, rtol=0.05)
+    else:
+        np.testing.assert_allclose(rw.fitness, rc.fitness, rtol=0.05)
 
 
 def test_fitness_ranks_of_eight_random_genomes_agree(warp_cache):

@@ -143,7 +143,7 @@ class WarpSimulator:
         self.gain = wp.vec3(cfg.ann.light_gain, 1.0, cfg.ann.pressure_gain)
         self.rest = wp.vec3(0.0, 1.0, 0.0) if centred else wp.vec3(0.0, 0.0, 0.0)
         self.cos_rest = 1.0 if centred else 0.0
-        self.synapse_kind = 2 if lay.phase else (1 if lay.motor else 0)
+        self.synapse_kind = (3 if lay.medium else 2) if lay.phase else (1 if lay.motor else 0)
         self.dt = world.dt
         self.speed_limit2 = (cfg.episode.max_speed * world.creature.length_m * world.dt) ** 2
 
@@ -174,7 +174,7 @@ class WarpSimulator:
                   inputs=[x, self.genomes, rpi, lay.n_ann_genes, self.synapse_kind, self.table, self.n_inh,
                           cp.a, cp.tr, cp.ta, w.dt / cp.dt_substeps, cp.dt_substeps, cp.g_max, cp.b_min, cp.b_max,
                           cp.posture, int(lay.posture), cp.phase_modulation, int(lay.modulation), cp.output_scale, QUADRATURE_GAIN, w.n_dof, n_cre,
-                          self.actuators, self.cx, self.cz, self.cy],
+                          self.reading, w.n_sensors, self.actuators, self.cx, self.cz, self.cy],
                   outputs=[d.ctrl])
         if self.fluid.active:
             self.fluid.apply(d, nw)

@@ -117,12 +117,14 @@ def cpg_torques(out: wp.array2d(dtype=wp.float32), genomes: wp.array2d(dtype=wp.
                 g_max: wp.float32, b_min: wp.float32, b_max: wp.float32, posture: wp.float32, has_posture: int,
                 modulation: wp.float32, has_modulation: int,
                 scale: wp.float32, quadrature_gain: wp.float32, n_dof: int, n_cre: int,
+                reading: wp.array3d(dtype=wp.float32), n_sens: int,
                 actuators: wp.array2d(dtype=wp.int32),
                 x: wp.array2d(dtype=wp.float32), z: wp.array2d(dtype=wp.float32),
                 y: wp.array2d(dtype=wp.float32), ctrl: wp.array2d(dtype=wp.float32)):
     """One row's CPG over one control period (eq. 6-8, explicit Euler substeps) and its torques.
 
-    synapse_kind: 0 = no motor synapses, 1 = one motor synapse per DOF, 2 = phase synapses (c, s).
+    synapse_kind: 0 = no motor synapses, 1 = one motor synapse per DOF, 2 = phase synapses (c, s),
+    3 = a land and a water set of them mixed by the row's mean S_P (cpg.medium_synapses).
     has_posture / has_modulation: 0 or 1, the ANN outputs' layout (animata.control.controller.Layout)."""
     row = wp.tid()
     w = row // n_cre
@@ -144,14 +146,23 @@ def cpg_torques(out: wp.array2d(dtype=wp.float32), genomes: wp.array2d(dtype=wp.
             dz = (y[row, i] - zi) / ta  # eq. (7)
             x[row, i] = xi + h * dx
             z[row, i] = zi + h * dz
+    p = wp.float32(0.0)  # the medium: mean S_P of the row's sensors (synapse_kind 3)
+    if synapse_kind == 3:
+        for j in range(n_sens):
+            p += reading[row, j, 2]
+        p = p / wp.float32(n_sens)
     for i in range(n_dof):
         u = wp.max(x[row, i], wp.float32(0.0)) - z[row, i]
-        if synapse_kind == 2:
+        if synapse_kind >= 2:
             partner = (i + 1) % n_dof
+            cm = genomes[ind, synapse0 + i]
             s = genomes[ind, synapse0 + n_dof + i]
+            if synapse_kind == 3:
+                cm = (wp.float32(1.0) - p) * cm + p * genomes[ind, synapse0 + 2 * n_dof + i]
+                s = (wp.float32(1.0) - p) * s + p * genomes[ind, synapse0 + 3 * n_dof + i]
             if has_modulation != 0:  # cpg.phase_modulation: the ANN shifts the quadrature synapse
                 s = s + modulation * (wp.float32(2.0) * out[row, (2 + has_posture) * n_dof + i] - wp.float32(1.0))
-            u = genomes[ind, synapse0 + i] * u + s * (quadrature_gain * (z[row, i] - z[row, partner]))
+            u = cm * u + s * (quadrature_gain * (z[row, i] - z[row, partner]))
         u = u / scale
         if has_posture != 0:
             u = u + posture * (wp.float32(2.0) * out[row, 2 * n_dof + i] - wp.float32(1.0))

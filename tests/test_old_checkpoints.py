@@ -35,11 +35,15 @@ def test_a_checkpoint_written_before_the_split_resumes_bit_for_bit(optimizer, tm
     # the third generation, computed now from the old checkpoint, is the one the old code computed
     assert _rows(run / "history.csv") == _rows(expected / "history.csv")
     got, want = json.loads((run / "best.json").read_text()), json.loads((expected / "best.json").read_text())
-    assert np.array_equal(got["genome"], want["genome"]) and got["fitness"] == want["fitness"]
+    assert np.array_equal(got["genome"], want["genome"])
+    # the same genome's fitness: a long float sum whose last bits follow the CPU's SIMD code paths
+    # in numpy and MuJoCo (the fixture was written on another CPU model); on one machine it repeats
+    # exactly (tests/test_reproducibility.py)
+    assert got["fitness"] == pytest.approx(want["fitness"], rel=1e-12, abs=0)
 
 
 def test_a_run_written_before_the_split_replays_its_stored_fitness(tmp_path):
     from animata.run.replay import replay_run
     best = json.loads((DATA / "ga" / "best.json").read_text())
     _, traj = replay_run(DATA / "ga", 0)
-    assert traj.meta["pattern_fitness"] == best["pattern_fitness"][0]
+    assert traj.meta["pattern_fitness"] == pytest.approx(best["pattern_fitness"][0], rel=1e-12, abs=0)  # CPU: above

@@ -223,3 +223,8 @@ def test_a_run_of_a_built_in_scenario_keeps_its_copy_and_replays_in_it(tmp_path)
     assert run.scenario(cfg).patterns[1].start == pytest.approx([2.6, 0.0])
     from animata.world.load import load_world
     assert run.world(cfg).initial_qpos(1)[0] == pytest.approx(load_world(cfg).initial_qpos(1)[0] + 0.7)
+    # a replay in another world is that world, not the run's copy of its own
+    from animata.analysis.variants import replay_variant
+    held = Path(__file__).resolve().parents[1] / "examples" / "scenarios" / "shore-heldout.toml"
+    _, traj, world = replay_variant(out, 0, scenario=str(held), steps=5)
+    assert world.scenario.name == "shore-heldout" and traj.meta["scenario"] == "shore-heldout"

@@ -22,7 +22,7 @@ def _draw_world(ax, model, traj, bounds):
             (x, y, _), (sx, sy, _) = model.geom_pos[g], model.geom_size[g]
             ax.add_patch(Rectangle((x - sx, y - sy), 2 * sx, 2 * sy, color="firebrick", alpha=0.7, lw=0))
     wz = traj.meta.get("water_surface_z")
-    if wz is not None and traj.meta.get("scenario") == "shore":
+    if wz is not None and str(traj.meta.get("scenario", "")).startswith("shore"):
         ax.axvspan(0.27, bounds[1] + 5, color="tab:blue", alpha=0.12, lw=0)  # shoreline of the shore scenario
         ax.text(0.3, 0.02, "water", transform=ax.get_xaxis_transform(), color="tab:blue", fontsize=8)
     x0, x1, y0, y1 = bounds

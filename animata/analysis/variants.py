@@ -68,7 +68,9 @@ def replay_variant(run_dir: Path, pattern: int = 0, scenario: str | None = None,
     if scenario:
         scenario_mod.load(scenario)  # unknown: UserError
         cfg = dataclasses.replace(cfg, run=dataclasses.replace(cfg.run, scenario=scenario))
-    world = run.world(cfg)
+        world = run.world(cfg, own_scenario=False)  # the other world itself, not the run's copy of its own
+    else:
+        world = run.world(cfg)
     if blind_to_others:
         world.scenario = dataclasses.replace(world.scenario, perceive_brightness=0.0)
     n = len(world.scenario.patterns)

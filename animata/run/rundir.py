@@ -121,12 +121,13 @@ class RunDir:
         return json.loads(f.read_text())
 
     def scenario(self, cfg: Config) -> scenario_mod.Scenario:
-        """The run's scenario (its saved copy of a scenario file wins over the original)."""
+        """The run's scenario (its saved copy wins over the file or built-in of that name)."""
         return scenario_for(cfg, self.path / SCENARIO)
 
-    def world(self, cfg: Config) -> World:
-        """The run's world, from its saved copies of the creature and scenario files if any."""
-        return load_world(cfg, self.path / CREATURE, self.path / SCENARIO)
+    def world(self, cfg: Config, own_scenario: bool = True) -> World:
+        """The run's world, from its saved copies of the creature and scenario if any. own_scenario=False:
+        cfg.run.scenario names another world (a replay elsewhere): that one, not the run's copy."""
+        return load_world(cfg, self.path / CREATURE, self.path / SCENARIO if own_scenario else None)
 
     # -- a new run --------------------------------------------------------------------------------
     def check(self, resume: bool, force: bool) -> None:

@@ -109,19 +109,6 @@ def spine_figure(traj, path: Path, title: str = "", seconds: float = 4.0, skip_s
     return _save(plt, fig, path)
 
 
-def _longest_stretch(mask: np.ndarray) -> tuple[int, int] | None:
-    """[a, b) of the longest run of True in mask, or None."""
-    best, a = None, None
-    for k, v in enumerate(np.append(mask, False)):
-        if v and a is None:
-            a = k
-        elif not v and a is not None:
-            if best is None or k - a > best[1] - best[0]:
-                best = (a, k)
-            a = None
-    return best
-
-
 def medium_wave_figure(entries: list[tuple[str, object]], path: Path, title: str = "", zoom_s: float = 2.0) -> Path:
     """The body wave through the media: per entry (label, trajectory) one row. On the left, creature 0's
     lateral spine hinges, head (top) to tail, over the whole episode, each about its 1-s running
@@ -129,7 +116,7 @@ def medium_wave_figure(entries: list[tuple[str, object]], path: Path, title: str
     land). On the right, `zoom_s` seconds from the middle of the longest stretch on land and in
     water: a travelling wave is a set of slanted stripes, a standing wave vertical ones."""
     from matplotlib.colors import ListedColormap
-    from animata.analysis.gait import _spine_lateral
+    from animata.analysis.gait import _segments, _spine_lateral
     plt = _plt()
     fig, axes = plt.subplots(len(entries), 3, figsize=(10.0, 1.0 + 2.0 * len(entries)), dpi=100, squeeze=False,
                              gridspec_kw={"width_ratios": [4, 1.2, 1.2]})
@@ -155,7 +142,7 @@ def medium_wave_figure(entries: list[tuple[str, object]], path: Path, title: str
         ax.set_yticks([-1, 0, n - 1], ["medium", "spine1 (head)", f"spine{n}"], fontsize=7)
         ax.set_title(label, fontsize=9, loc="left")
         for zax, name, mask in ((row[1], "land", ~wet), (row[2], "water", wet)):
-            st = _longest_stretch(mask)
+            st = max(_segments(mask), key=lambda ab: ab[1] - ab[0], default=None)  # the longest stretch
             zax.set_yticks([])
             if st is None or (st[1] - st[0]) < zoom_s * traj.fps:
                 zax.text(0.5, 0.5, f"no {zoom_s:g} s on {name}" if name == "land" else f"no {zoom_s:g} s in water",

@@ -225,7 +225,7 @@ def test_water_density_scales_the_buoyancy_and_is_validated(creature):
     rho g V, so 950 kg/m^3 gives exactly 0.95 of the default 1000 (at which it balances the
     creature's weight: the paper's bodies are 1000 kg/m^3). Out-of-range values are refused."""
     from animata.world.fluids import fluids
-    text = (Path(scenario_mod.__file__).resolve().parent.parent / "scenarios" / "water.toml").read_text()
+    text = scenario_mod.source("water")[0].read_text()
     lift = {}
     for rho in (1000.0, 950.0):
         data = tomllib.loads(text)
@@ -240,7 +240,7 @@ def test_water_density_scales_the_buoyancy_and_is_validated(creature):
         f = water.forces(d.geom_xpos[None], d.geom_xmat[None], d.xpos[None], d.cvel[None], d.subtree_com[None],
                          xipos=d.xipos[None])
         lift[rho] = float(f[0, :, 2].sum())
-        weight = float(w.model.body_mass[w.creature_bodies[0]].sum()) * 9.81
+    weight = float(w.model.body_mass[w.creature_bodies[0]].sum()) * 9.81
     assert lift[950.0] / lift[1000.0] == pytest.approx(0.95, rel=1e-9)
     assert lift[1000.0] == pytest.approx(weight, rel=0.02)
     with pytest.raises(UserError, match="water_density"):

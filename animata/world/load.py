@@ -39,9 +39,7 @@ def scenario_for(cfg: Config, saved: Path | None = None) -> scenario_mod.Scenari
 
 def scenario_bytes(name_or_path: str) -> bytes:
     """The text of a scenario file, or of the built-in scenario of that name (what a run saves)."""
-    if is_scenario_file(name_or_path):
-        return Path(name_or_path).read_bytes()
-    return (scenario_mod.builtin_dir() / f"{name_or_path}.toml").read_bytes()
+    return scenario_mod.source(name_or_path)[0].read_bytes()
 
 
 def load_world(cfg: Config, creature_copy: Path | None = None, scenario_copy: Path | None = None) -> World:

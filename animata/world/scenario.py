@@ -233,15 +233,20 @@ def builtin_names() -> list[str]:
     return sorted(p.name[:-5] for p in builtin_dir().iterdir() if p.name.endswith(".toml"))
 
 
-def load(name_or_path: str) -> Scenario:
-    """A built-in scenario by name, or a scenario TOML file by path."""
+def source(name_or_path: str) -> tuple[Path, str]:
+    """(file, label for messages) of a scenario TOML file by path or a built-in scenario by name."""
     if name_or_path.endswith(".toml") or "/" in name_or_path:
         p = Path(name_or_path)
         if not p.is_file():
             raise UserError(f"scenario file not found: {p}")
-        return parse(read_toml(p), str(p))
+        return p, str(p)
     if name_or_path not in builtin_names():
         raise UserError(f"unknown scenario '{name_or_path}' (known: {', '.join(builtin_names())}; "
                         "or give a path to a scenario .toml)")
-    p = builtin_dir() / f"{name_or_path}.toml"
-    return parse(read_toml(Path(str(p))), f"scenario {name_or_path}")
+    return Path(str(builtin_dir() / f"{name_or_path}.toml")), f"scenario {name_or_path}"
+
+
+def load(name_or_path: str) -> Scenario:
+    """A built-in scenario by name, or a scenario TOML file by path."""
+    p, label = source(name_or_path)
+    return parse(read_toml(p), label)

@@ -82,6 +82,12 @@ class EpisodeSection:
     # literal reading and nothing over a window longer than one circle (docs/paper.md, "Circling
     # on the spot"); a straight walk earns the same under both.
     propulsion_window: float = 0.0
+    # The space eq. (11) measures propulsion in: "3d" = the sensor's velocity along its optical
+    # axis, the literal reading; "horizontal" = both projected on the ground plane. In water, where
+    # height costs nothing, a creature that pitches its nose up while rising and down while sinking
+    # earns V on the spot under "3d" (docs/paper.md, "Bobbing on the spot"); "horizontal" pays
+    # for ground covered only. On flat ground the two are nearly the same.
+    propulsion_plane: str = "3d"
 
 
 @dataclass
@@ -259,6 +265,11 @@ def validate(cfg: Config) -> Config:
     need(cfg.episode.max_speed > 0, f"episode.max_speed must be > 0, got {cfg.episode.max_speed}")
     need(0.0 <= cfg.episode.propulsion_window <= 3600.0,
          f"episode.propulsion_window must be in [0, 3600] seconds, got {cfg.episode.propulsion_window}")
+    need(cfg.episode.propulsion_plane in ("3d", "horizontal"),
+         f"episode.propulsion_plane must be \"3d\" or \"horizontal\", got {cfg.episode.propulsion_plane!r}")
+    need(cfg.episode.propulsion_plane == "3d" or cfg.run.engine != "warp",
+         "episode.propulsion_plane = \"horizontal\" is not supported by --engine warp yet (its fitness kernel "
+         "measures eq. (11) in 3-D); use the C engine")
     need(cfg.episode.propulsion_window == 0.0 or cfg.run.engine != "warp",
          "episode.propulsion_window is not supported by --engine warp yet (its fitness kernel sums eq. (11) "
          "per control period): use --engine local or ray")
@@ -333,7 +344,7 @@ LEGACY = {("ann", "light_gain"): 1.0, ("cpg", "posture"): 0.0, ("ann", "inputs")
           ("cpg", "phase_synapses"): False, ("ga", "mutation"): "gene", ("ga", "mutation_genes"): 4.0,
           ("ann", "light_skip"): False, ("episode", "physics"): "standard",
           ("run", "device"): "", ("ann", "pressure_gain"): 1.0, ("cpg", "phase_modulation"): 0.0,
-          ("episode", "propulsion_window"): 0.0, ("cpg", "medium_synapses"): False}
+          ("episode", "propulsion_window"): 0.0, ("episode", "propulsion_plane"): "3d", ("cpg", "medium_synapses"): False}
 
 
 def from_dict(values: dict, source: str) -> Config:

@@ -9,12 +9,16 @@ from __future__ import annotations
 import numpy as np
 
 
-def propulsive_velocity(pos0: np.ndarray, pos1: np.ndarray, axis0: np.ndarray, dt: float) -> np.ndarray:
+def propulsive_velocity(pos0: np.ndarray, pos1: np.ndarray, axis0: np.ndarray, dt: float,
+                        horizontal: bool = False) -> np.ndarray:
     """Per-step term of eq. (11), summed over the sensor axis (-2): sensor velocity . sensor axis.
 
     pos0, pos1: (..., n_sensors, 3) sensor positions at the start and end of the control period;
-    axis0: (..., n_sensors, 3) optical axes at the start. Returns (...).
+    axis0: (..., n_sensors, 3) optical axes at the start. horizontal: both projected on the ground
+    plane first (episode.propulsion_plane = "horizontal"). Returns (...).
     """
+    if horizontal:
+        return np.einsum("...kd,...kd->...", (pos1[..., :2] - pos0[..., :2]) / dt, axis0[..., :2])
     return np.einsum("...kd,...kd->...", (pos1 - pos0) / dt, axis0)
 
 

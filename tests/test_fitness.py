@@ -109,3 +109,78 @@ def test_a_run_with_a_propulsion_window_replays_its_fitness_exactly(tmp_path):
     for p in range(4):
         _, traj = replay_run(tmp_path / "r", p)
         assert traj.meta["pattern_fitness"] == best["pattern_fitness"][p]
+
+
+def bobbing(steps=240, dt=1 / 60, freq=1.5, heave=0.05, pitch_deg=30.0):
+    """Two eyes that stay over one spot, rising with the nose up and sinking with the nose down:
+    height z = heave sin(wt), pitch (nose up) in phase with the vertical velocity."""
+    t = np.arange(steps + 1) * dt
+    w = 2 * math.pi * freq
+    z = heave * np.sin(w * t)
+    pitch = math.radians(pitch_deg) * np.cos(w * t)  # nose up while z rises
+    pos = np.zeros((steps + 1, 2, 3))
+    pos[:, 0, 1], pos[:, 1, 1] = 0.05, -0.05
+    pos[:, :, 2] = z[:, None]
+    axes = np.zeros_like(pos)
+    axes[..., 0] = np.cos(pitch)[:, None]
+    axes[..., 2] = np.sin(pitch)[:, None]
+    return pos, axes
+
+
+def _V(pos, axes, horizontal, dt=1 / 60):
+    return sum(fitness.propulsive_velocity(pos[t], pos[t + 1], axes[t], dt, horizontal) for t in range(len(pos) - 1))
+
+
+def test_bobbing_on_the_spot_earns_propulsion_in_3d_and_none_in_the_horizontal_plane():
+    pos, axes = bobbing()
+    steps, dt, w, heave, p = 240, 1 / 60, 2 * math.pi * 1.5, 0.05, math.radians(30.0)
+    # 3-D: sum over steps and 2 eyes of v_z sin(pitch) dt/dt ~ 2 * integral of heave w cos(wt) sin(p cos(wt)) / dt
+    tt = np.arange(steps) * dt
+    want = 2 * np.sum(np.diff(heave * np.sin(w * np.arange(steps + 1) * dt)) / dt * np.sin(p * np.cos(w * tt)))
+    assert _V(pos, axes, False) == pytest.approx(want, rel=1e-12)
+    assert _V(pos, axes, False) > 50.0  # the loophole: a large V without moving
+    assert _V(pos, axes, True) == 0.0  # no ground covered, nothing earned
+
+
+def test_the_horizontal_plane_is_3d_for_a_walk_on_level_ground():
+    pos, axes = straight_walk(0.5, 37.0)
+    for t in range(len(pos) - 1):  # the same terms, summed in another order: equal to rounding
+        assert fitness.propulsive_velocity(pos[t], pos[t + 1], axes[t], 1 / 60, True) == \
+            pytest.approx(fitness.propulsive_velocity(pos[t], pos[t + 1], axes[t], 1 / 60), rel=1e-14)
+
+
+def test_propulsion_plane_is_checked_recorded_and_old_runs_keep_3d():
+    from animata import config
+    from animata.errors import UserError
+    with pytest.raises(UserError, match="propulsion_plane"):
+        config.build("quick", overrides={"episode": {"propulsion_plane": "vertical"}})
+    with pytest.raises(UserError, match="not supported by --engine warp"):
+        config.build("quick", overrides={"episode": {"propulsion_plane": "horizontal"}, "run": {"engine": "warp"}})
+    assert config.build("quick").episode.propulsion_plane == "3d"
+    assert config.LEGACY[("episode", "propulsion_plane")] == "3d"
+
+
+def test_a_horizontal_run_scores_differently_from_3d_and_replays_exactly(tmp_path):
+    import json
+    from animata import config
+    from animata.run import evolve
+    from animata.run.replay import replay_run
+    from animata.evaluate.bench import bench_setup
+    from animata.evaluate.episode import Simulator
+    res = {}
+    for plane in ("3d", "horizontal"):
+        cfg, w, patterns, genomes, nsim = bench_setup("water", 3, 120, 4, {"episode": {"physics": "fast",
+                                                                                       "propulsion_plane": plane}})
+        res[plane] = Simulator(w, cfg, nsim, nthread=1).run(genomes, patterns, 120)
+    assert np.array_equal(res["3d"].L, res["horizontal"].L)  # the light term is untouched
+    assert not np.allclose(res["3d"].V, res["horizontal"].V)  # in water they bob: V differs
+    cfg = config.build("quick", overrides={"run": {"generations": 1, "seed": 2, "workers": 1, "scenario": "water"},
+                                           "ga": {"population": 4, "elite": 1},
+                                           "episode": {"steps": 60, "propulsion_plane": "horizontal",
+                                                       "physics": "fast"}})
+    evolve(cfg, tmp_path / "r", progress=False)
+    best = json.loads((tmp_path / "r" / "best.json").read_text())
+    assert 'propulsion_plane = "horizontal"' in (tmp_path / "r" / "config.toml").read_text()
+    for p in range(len(best["pattern_fitness"])):
+        _, traj = replay_run(tmp_path / "r", p)
+        assert traj.meta["pattern_fitness"] == best["pattern_fitness"][p]

@@ -206,6 +206,7 @@ class Simulator:
         # Eq. (11) over windows of `window` control periods (episode.propulsion_window); 1 = the
         # literal per-period sum, computed exactly as before.
         window = propulsion_window_steps(self.cfg, dt)
+        flat = self.cfg.episode.propulsion_plane == "horizontal"
         if window > 1:
             win_pos = np.zeros((self.nsim, n_cre, w.n_sensors, 3))
             win_axis = np.zeros_like(win_pos)
@@ -246,12 +247,12 @@ class Simulator:
             jump = ((pos1 - pos0) ** 2).sum(axis=-1).max(axis=(1, 2))
             unstable[p.sims] |= jump > speed_limit2
             if window <= 1:
-                V[p.sims] += fitness_mod.propulsive_velocity(pos0, pos1, axis0, dt)  # eq. (11)
+                V[p.sims] += fitness_mod.propulsive_velocity(pos0, pos1, axis0, dt, flat)  # eq. (11)
             else:
                 if t % window == 0:  # a window opens: where the sensors are and face
                     win_pos[p.sims], win_axis[p.sims] = pos0, axis0
                 if (t + 1) % window == 0 or t + 1 == steps:  # it closes (the last one may be short)
-                    V[p.sims] += fitness_mod.propulsive_velocity(win_pos[p.sims], pos1, win_axis[p.sims], dt)
+                    V[p.sims] += fitness_mod.propulsive_velocity(win_pos[p.sims], pos1, win_axis[p.sims], dt, flat)
             L[p.sims] += fitness_mod.light_term(reading[..., 0])  # eq. (12)
 
         if len(parts) == 1:

@@ -1,10 +1,12 @@
 """Re-score stored runs' best genomes under eq. (11) summed over windows (episode.propulsion_window):
 
     python examples/propulsion_window.py runs/swarm-s0 runs/swarm-s1 runs/swarm-s2
+    python examples/propulsion_window.py --horizontal runs/shore-b-s0   # also eq. (11) in the ground plane
 
 Each genome is replayed in its own scenario at its own episode length, once per window length;
 W = 0 is the literal per-period sum, so its fitness equals the run's (docs/paper.md, "Circling on
-the spot")."""
+the spot"). With --horizontal each window is scored again with episode.propulsion_plane =
+"horizontal" (docs/paper.md, "Bobbing on the spot")."""
 import json
 import sys
 from pathlib import Path
@@ -18,7 +20,7 @@ from animata.world.load import load_world
 WINDOWS_S = (0.0, 1.0, 2.5, 5.0, 10.0)
 
 
-def main(runs: list[str]) -> None:
+def main(runs: list[str], horizontal: bool = False) -> None:
     for run in map(Path, runs):
         best = json.loads((run / "best.json").read_text())
         genome = np.array(best["genome"])[None]
@@ -28,12 +30,16 @@ def main(runs: list[str]) -> None:
         patterns = list(range(len(w.scenario.patterns)))
         sim = Simulator(w, cfg, len(patterns), nthread=1)
         cells = []
-        for win in WINDOWS_S:
-            cfg.episode.propulsion_window = win
-            r = sim.run(genome, patterns, cfg.episode.steps)
-            cells.append(f"W={win:g} s: f {r.fitness[0]:.3g}, V {r.V.sum():.0f}, L {r.L.sum():.0f}")
+        for plane in ("3d", "horizontal") if horizontal else (cfg.episode.propulsion_plane,):
+            cfg.episode.propulsion_plane = plane
+            tag = f" {plane}" if horizontal else ""
+            for win in WINDOWS_S:
+                cfg.episode.propulsion_window = win
+                r = sim.run(genome, patterns, cfg.episode.steps)
+                cells.append(f"W={win:g} s{tag}: f {r.fitness[0]:.3g}, V {r.V.sum():.0f}, L {r.L.sum():.0f}")
         print(f"{run.name}: " + " | ".join(cells), flush=True)
 
 
 if __name__ == "__main__":
-    main(sys.argv[1:])
+    args = sys.argv[1:]
+    main([a for a in args if a != "--horizontal"], "--horizontal" in args)

@@ -7,8 +7,8 @@ a constant horizontal force toward the beach, spread evenly over its bodies, sta
 
 For each force: where the head is after 12 s, its height, and how many of the 17 bodies are above
 the surface; and, to size the force against a swim, the speed the same push gives in open water
-(x = 6 m, over the flat sea bed), over its last 2 of 6 s. Water and contacts are the scenario's own (animata.world.fluids); docs/results.md,
-"shore: why water -> land fails", reads the table."""
+(x = 6 m, over the flat sea bed), over its last 2 of 6 s. Water and contacts are the scenario's
+own (animata.world.fluids); docs/results.md, "shore: why water -> land fails", reads the table."""
 import argparse
 import dataclasses
 from pathlib import Path
@@ -25,6 +25,7 @@ SCENARIO = Path(__file__).resolve().parent / "scenarios" / "shore-b-near.toml"
 
 
 def push(force: float, seconds: float, water_density: float, start_x: float | None = None):
+    """(head x, head z, bodies above the surface, head speed over the last 2 s) after `seconds`."""
     cfg = config.build("quick", overrides={"run": {"scenario": str(SCENARIO)}, "episode": {"physics": "fast"}},
                        scenario_defaults=scenario_mod.load(str(SCENARIO)).config)
     world = load_world(cfg)
@@ -38,7 +39,8 @@ def push(force: float, seconds: float, water_density: float, start_x: float | No
     bodies = world.creature_bodies[0]
     xfrc = np.zeros((1, m.nbody, 6))
     steps = int(round(seconds / world.dt))
-    x_last = []
+    mark = steps - int(round(2.0 / world.dt))  # the step 2 s before the end
+    x_mark = float("nan")
     for k in range(steps):
         xfrc[:] = 0.0
         apply_forces(water, air, xfrc, d.geom_xpos[None], d.geom_xmat[None], d.xpos[None], d.cvel[None],
@@ -46,11 +48,11 @@ def push(force: float, seconds: float, water_density: float, start_x: float | No
         xfrc[0, bodies, 0] -= force / len(bodies)  # toward the beach (-x)
         d.xfrc_applied[:] = xfrc[0]
         mujoco.mj_step(m, d, nstep=world.substeps)
-        if k == steps - int(round(2.0 / world.dt)):
-            x_last.append(float(d.xpos[bodies[0], 0]))
+        if k == mark:
+            x_mark = float(d.xpos[bodies[0], 0])
     head = d.xpos[bodies[0]]
-    glide = (x_last[0] - head[0]) / 2.0 if x_last else float("nan")  # m/s over the last 2 s
-    return float(head[0]), float(head[2]), float(np.sum(d.xpos[bodies, 2] > world.scenario.water_surface)), glide
+    above = float(np.sum(d.xpos[bodies, 2] > world.scenario.water_surface))
+    return float(head[0]), float(head[2]), above, (x_mark - head[0]) / 2.0
 
 
 def main() -> None:

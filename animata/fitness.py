@@ -17,9 +17,8 @@ def propulsive_velocity(pos0: np.ndarray, pos1: np.ndarray, axis0: np.ndarray, d
     axis0: (..., n_sensors, 3) optical axes at the start. horizontal: both projected on the ground
     plane first (episode.propulsion_plane = "horizontal"). Returns (...).
     """
-    if horizontal:
-        return np.einsum("...kd,...kd->...", (pos1[..., :2] - pos0[..., :2]) / dt, axis0[..., :2])
-    return np.einsum("...kd,...kd->...", (pos1 - pos0) / dt, axis0)
+    d = 2 if horizontal else 3  # x, y (, z): a slice of all three is the literal term exactly
+    return np.einsum("...kd,...kd->...", (pos1[..., :d] - pos0[..., :d]) / dt, axis0[..., :d])
 
 
 def light_term(s_l: np.ndarray) -> np.ndarray:

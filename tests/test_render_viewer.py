@@ -116,10 +116,19 @@ def test_screenshot_shows_a_scene(page, tmp_path):
 def test_playing_advances_time(page):
     pg, _ = page
     pg.evaluate("window.animata.setTime(0); window.animata.play()")
-    pg.wait_for_timeout(600)
-    t = pg.evaluate("Number(document.querySelector('#scrub').value)")
-    pg.evaluate("window.animata.pause()")
+    # software GL on a loaded machine may take longer than a frame per second: wait for the
+    # animation loop to move the timeline (up to 20 s) rather than for a fixed 600 ms
+    try:
+        pg.wait_for_function("Number(document.querySelector('#scrub').value) > 0", timeout=20000)
+    finally:
+        t = pg.evaluate("Number(document.querySelector('#scrub').value)")
+        pg.evaluate("window.animata.pause()")
     assert t > 0
+    # paused, the timeline stays where it is
+    pg.wait_for_timeout(300)
+    held = pg.evaluate("Number(document.querySelector('#scrub').value)")
+    pg.wait_for_timeout(300)
+    assert pg.evaluate("Number(document.querySelector('#scrub').value)") == held
 
 
 def test_missing_bundle_is_a_clear_error(world, tmp_path, monkeypatch):

@@ -18,10 +18,10 @@ SCENARIOS = Path(__file__).resolve().parent / "scenarios"
 HELD_OUT = SCENARIOS / "obstacle-course-heldout.toml"
 
 
-def course(run: Path, img: Path, steps: int, tag: str = "") -> None:
+def course(run: Path, img: Path, steps: int, tag: str = "", held_out: Path = HELD_OUT) -> None:
     for p, name in enumerate(["H1", "H2", "H3"]):
-        m, t, _ = replay_variant(run, p, scenario=str(HELD_OUT), steps=steps)
-        mb, tb, _ = replay_variant(run, p, scenario=str(HELD_OUT), steps=steps, zero_optical=True)
+        m, t, _ = replay_variant(run, p, scenario=str(held_out), steps=steps)
+        mb, tb, _ = replay_variant(run, p, scenario=str(held_out), steps=steps, zero_optical=True)
         paths_figure([("seeing", m, t), ("optical sensors zeroed", mb, tb)], img / f"course{tag}_{name}.png",
                      f"obstacle-course, held-out placement {name}: {run.name}, {steps / 60:.0f} s")
 
@@ -51,6 +51,8 @@ def main(argv=None) -> None:
     ap.add_argument("--course", type=Path, help="an obstacle-course run")
     ap.add_argument("--course-steps", type=int, default=3000)
     ap.add_argument("--course-tag", default="", help="file names course<TAG>_H1.png ...")
+    ap.add_argument("--course-heldout", type=Path, default=HELD_OUT,
+                    help="the held-out placements (default examples/scenarios/obstacle-course-heldout.toml)")
     ap.add_argument("--shore", type=Path, help="a shore run")
     ap.add_argument("--shore-steps", type=int, default=1200)
     ap.add_argument("--shore-tag", default="", help="file names shore<TAG>_pressure_A.png, shore<TAG>_wave_A.png ...")
@@ -60,7 +62,7 @@ def main(argv=None) -> None:
     a = ap.parse_args(argv)
     a.img.mkdir(parents=True, exist_ok=True)
     if a.course:
-        course(a.course, a.img, a.course_steps, a.course_tag)
+        course(a.course, a.img, a.course_steps, a.course_tag, a.course_heldout)
     if a.shore:
         shore(a.shore, a.img, a.shore_steps, a.shore_tag)
     if a.swarm:

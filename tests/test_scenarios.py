@@ -220,6 +220,32 @@ def test_obstacle_course_needs_sight_and_its_held_out_placements_are_new():
         assert min(np.linalg.norm(placement(held, pat) - t) for t in train) > 0.1
 
 
+
+def test_obstacle_course_near_is_the_course_with_a_destination_brighter_near_by():
+    """examples/scenarios/obstacle-course-near(-heldout).toml: the same wall, starts and
+    destinations as the course and its held-out file, but each destination is two half lights, one
+    of them falling off beyond 0.5 m. Eq. (1) then reads 0.5 cos from afar and cos within 0.5 m."""
+    from animata.sensors import light_strength
+    ex = Path(__file__).resolve().parents[1] / "examples" / "scenarios"
+    pairs = [(scenario_mod.load("obstacle-course"), scenario_mod.load(str(ex / "obstacle-course-near.toml"))),
+             (scenario_mod.load(str(ex / "obstacle-course-heldout.toml")),
+              scenario_mod.load(str(ex / "obstacle-course-near-heldout.toml")))]
+    for base, near in pairs:
+        assert [o.pos for o in near.obstacles] == [o.pos for o in base.obstacles]
+        assert len(near.patterns) == len(base.patterns)
+        for pb, pn in zip(base.patterns, near.patterns):
+            assert (pn.start, pn.yaw_deg) == (pb.start, pb.yaw_deg)
+            assert [l.pos for l in pn.lights] == [pb.lights[0].pos] * 2
+            assert sorted((l.brightness, l.falloff) for l in pn.lights) == [(0.5, 0.0), (0.5, 0.5)]
+            goal = np.array(pn.lights[0].pos)
+            rows = np.array([[*l.pos, l.brightness, l.falloff] for l in pn.lights])
+            for r, want in ((2.6, 0.5 + 0.5 * (0.5 / 2.6) ** 2), (1.0, 0.625), (0.5, 1.0), (0.2, 1.0)):
+                eye = goal - np.array([r, 0.0, 0.0])  # level with the light, looking straight at it
+                s = light_strength(eye, np.array([1.0, 0.0, 0.0]), rows)
+                assert s == pytest.approx(want, abs=1e-12)
+                side = light_strength(eye, np.array([np.cos(np.pi / 3), np.sin(np.pi / 3), 0.0]), rows)
+                assert side == pytest.approx(want * 0.5, abs=1e-12)  # 60 deg off axis: cos = 0.5
+
 def test_water_density_scales_the_buoyancy_and_is_validated(creature):
     """world.water_density: the lift on the resting, fully submerged creature of the water scenario is
     rho g V, so 950 kg/m^3 gives exactly 0.95 of the default 1000 (at which it balances the

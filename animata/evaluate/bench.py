@@ -155,6 +155,10 @@ def stage_profile(world, rec: _ControlRecorder, patterns: list[int], sims: int =
         d = mujoco.MjData(m)
         d.qpos[:] = world.initial_qpos(patterns[i % len(patterns)])
         mujoco.mj_forward(m, d)
+        # mj_forward runs (and times) the position, velocity and actuation stages outside any
+        # mj_step: leave its time out, or those stages can add up to more than the steps.
+        names = _STAGES + [("step", "mjTIMER_STEP")]
+        before = {key: d.timer[getattr(mujoco.mjtTimer, name)].duration for key, name in names}
         for t in range(steps):
             d.ctrl[:] = rec.ctrl[i, t]
             if rec.xfrc is not None:
@@ -164,8 +168,8 @@ def stage_profile(world, rec: _ControlRecorder, patterns: list[int], sims: int =
                 nefc += d.nefc
                 ncon += d.ncon
                 niter += int(d.solver_niter[0])
-        for key, name in _STAGES + [("step", "mjTIMER_STEP")]:
-            total[key] += d.timer[getattr(mujoco.mjtTimer, name)].duration
+        for key, name in names:
+            total[key] += d.timer[getattr(mujoco.mjtTimer, name)].duration - before[key]
         n_step += steps * world.substeps
         if warning_count(d):
             break

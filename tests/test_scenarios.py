@@ -220,7 +220,6 @@ def test_obstacle_course_needs_sight_and_its_held_out_placements_are_new():
         assert min(np.linalg.norm(placement(held, pat) - t) for t in train) > 0.1
 
 
-
 def test_obstacle_course_near_is_the_course_with_a_destination_brighter_near_by():
     """examples/scenarios/obstacle-course-near(-heldout).toml: the same wall, starts and
     destinations as the course and its held-out file, but each destination is two half lights, one
@@ -245,6 +244,7 @@ def test_obstacle_course_near_is_the_course_with_a_destination_brighter_near_by(
                 assert s == pytest.approx(want, abs=1e-12)
                 side = light_strength(eye, np.array([np.cos(np.pi / 3), np.sin(np.pi / 3), 0.0]), rows)
                 assert side == pytest.approx(want * 0.5, abs=1e-12)  # 60 deg off axis: cos = 0.5
+
 
 def test_water_density_scales_the_buoyancy_and_is_validated(creature):
     """world.water_density: the lift on the resting, fully submerged creature of the water scenario is

@@ -137,6 +137,7 @@ _STAGES = [("position", "mjTIMER_POSITION"), ("kinematics", "mjTIMER_POS_KINEMAT
            ("make_constraints", "mjTIMER_POS_MAKE"), ("project_constraints", "mjTIMER_POS_PROJECT"),
            ("velocity", "mjTIMER_VELOCITY"), ("actuation", "mjTIMER_ACTUATION"),
            ("constraint_solver", "mjTIMER_CONSTRAINT"), ("advance", "mjTIMER_ADVANCE")]
+_TIMED = _STAGES + [("step", "mjTIMER_STEP")]  # the stages and the whole mj_step
 _TOP = ("position", "velocity", "actuation", "constraint_solver", "advance")  # the parts of mj_step
 
 
@@ -157,8 +158,7 @@ def stage_profile(world, rec: _ControlRecorder, patterns: list[int], sims: int =
         mujoco.mj_forward(m, d)
         # mj_forward runs (and times) the position, velocity and actuation stages outside any
         # mj_step: leave its time out, or those stages can add up to more than the steps.
-        names = _STAGES + [("step", "mjTIMER_STEP")]
-        before = {key: d.timer[getattr(mujoco.mjtTimer, name)].duration for key, name in names}
+        before = {key: d.timer[getattr(mujoco.mjtTimer, name)].duration for key, name in _TIMED}
         for t in range(steps):
             d.ctrl[:] = rec.ctrl[i, t]
             if rec.xfrc is not None:
@@ -168,7 +168,7 @@ def stage_profile(world, rec: _ControlRecorder, patterns: list[int], sims: int =
                 nefc += d.nefc
                 ncon += d.ncon
                 niter += int(d.solver_niter[0])
-        for key, name in names:
+        for key, name in _TIMED:
             total[key] += d.timer[getattr(mujoco.mjtTimer, name)].duration - before[key]
         n_step += steps * world.substeps
         if warning_count(d):

@@ -88,6 +88,12 @@ class EpisodeSection:
     # earns V on the spot under "3d" (docs/paper.md, "Bobbing on the spot"); "horizontal" pays
     # for ground covered only. On flat ground the two are nearly the same.
     propulsion_plane: str = "3d"
+    # Not in the paper: each pattern's V L (eq. 13) times 1 + arrival_weight x a, a = the share of
+    # its start distance to the destination (the brightest positive light) that the creature's
+    # centre of mass has closed at the end of the episode, in [0, 1]. Eq. (1) and (12) cannot tell
+    # facing the light from afar from being at it; this pays for being there when time is up
+    # (docs/paper.md, "Arriving counts"). 0 = eq. (13) exactly.
+    arrival_weight: float = 0.0
 
 
 @dataclass
@@ -273,6 +279,11 @@ def validate(cfg: Config) -> Config:
     need(cfg.episode.propulsion_window == 0.0 or cfg.run.engine != "warp",
          "episode.propulsion_window is not supported by --engine warp yet (its fitness kernel sums eq. (11) "
          "per control period): use --engine local or ray")
+    need(0.0 <= cfg.episode.arrival_weight <= 100.0,
+         f"episode.arrival_weight must be in [0, 100], got {cfg.episode.arrival_weight}")
+    need(cfg.episode.arrival_weight == 0.0 or cfg.run.engine != "warp",
+         "episode.arrival_weight is not supported by --engine warp yet (its fitness kernel computes eq. (13) "
+         "only): use --engine local or ray")
     need(cfg.episode.physics in PHYSICS_SETTINGS,
          f"episode.physics must be one of {', '.join(PHYSICS_SETTINGS)}, got {cfg.episode.physics!r}")
     need(cfg.episode.substeps >= 0, f"episode.substeps must be >= 0, got {cfg.episode.substeps}")
@@ -344,7 +355,8 @@ LEGACY = {("ann", "light_gain"): 1.0, ("cpg", "posture"): 0.0, ("ann", "inputs")
           ("cpg", "phase_synapses"): False, ("ga", "mutation"): "gene", ("ga", "mutation_genes"): 4.0,
           ("ann", "light_skip"): False, ("episode", "physics"): "standard",
           ("run", "device"): "", ("ann", "pressure_gain"): 1.0, ("cpg", "phase_modulation"): 0.0,
-          ("episode", "propulsion_window"): 0.0, ("episode", "propulsion_plane"): "3d", ("cpg", "medium_synapses"): False}
+          ("episode", "propulsion_window"): 0.0, ("episode", "propulsion_plane"): "3d", ("cpg", "medium_synapses"): False,
+          ("episode", "arrival_weight"): 0.0}
 
 
 def from_dict(values: dict, source: str) -> Config:

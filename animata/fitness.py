@@ -3,6 +3,10 @@
 V = sum over steps and sensors of the propulsive velocity component: the velocity of each sensor
 projected on its own optical axis (the direction the creature "looks" and pushes toward; Fig. 3 is
 lost, docs/paper.md). L = sum over steps and sensors of S_L. f = sum over start patterns of V_p L_p.
+
+Beyond the paper (off by default): episode.arrival_weight w scales each V_p L_p by 1 + w a_p, where
+a_p is the share of the start distance to the destination that the creature has closed by the end
+(docs/paper.md, "Arriving counts").
 """
 from __future__ import annotations
 
@@ -26,7 +30,21 @@ def light_term(s_l: np.ndarray) -> np.ndarray:
     return s_l.sum(axis=-1)
 
 
-def fitness(V: np.ndarray, L: np.ndarray) -> np.ndarray:
+def arrival(d_start: np.ndarray, d_end: np.ndarray) -> np.ndarray:
+    """a = clip(1 - d_end / d_start, 0, 1): 1 at the destination, 0 at the start distance or
+    further (and where there is no start distance, d_start <= 0)."""
+    d_start, d_end = np.asarray(d_start, float), np.asarray(d_end, float)
+    ok = d_start > 0
+    return np.where(ok, np.clip(1.0 - d_end / np.where(ok, d_start, 1.0), 0.0, 1.0), 0.0)
+
+
+def products(V: np.ndarray, L: np.ndarray, scale: np.ndarray | None = None) -> np.ndarray:
+    """V_p L_p per (individual, pattern, creature), times the arrival factor 1 + w a where given."""
+    return V * L if scale is None else V * L * scale
+
+
+def fitness(V: np.ndarray, L: np.ndarray, scale: np.ndarray | None = None) -> np.ndarray:
     """Eq. (13): f = sum_p V_p L_p. V, L: (n_individuals, n_patterns, n_creatures); creatures of a
-    swarm each contribute their own product (they share the controller)."""
-    return (V * L).sum(axis=(1, 2))
+    swarm each contribute their own product (they share the controller). scale: the arrival
+    factor of the same shape (None: the paper's eq. (13) exactly)."""
+    return products(V, L, scale).sum(axis=(1, 2))

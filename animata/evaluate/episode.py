@@ -80,6 +80,18 @@ def limit_blas_threads(n: int = 1) -> bool:
     return done
 
 
+def destinations(lights: np.ndarray) -> np.ndarray:
+    """(nsim, 3) the destination of each simulation: its brightest positive light, as
+    `animata analyze` picks it (the first of equals); NaN where it has none. lights: (nsim, nl, 5)."""
+    br = lights[..., 3]
+    goal = np.full((len(lights), 3), np.nan)
+    has = (br > 0).any(axis=1)
+    if has.any():
+        pick = np.argmax(np.where(br > 0, br, -np.inf), axis=1)
+        goal[has] = lights[np.arange(len(lights)), pick, :3][has]
+    return goal
+
+
 def propulsion_window_steps(cfg: Config, dt: float) -> int:
     """Control periods per eq. (11) window (episode.propulsion_window); 1 = the literal sum."""
     return max(1, int(round(cfg.episode.propulsion_window / dt)))
@@ -91,6 +103,13 @@ class EpisodeResult:
     V: np.ndarray  # (n_individuals, n_patterns, n_creatures) eq. (11)
     L: np.ndarray  # (n_individuals, n_patterns, n_creatures) eq. (12)
     unstable: np.ndarray  # (n_individuals,) bool: diverged in any pattern
+    # (n_individuals, n_patterns, n_creatures) 1 + w a of episode.arrival_weight; None = eq. (13) exactly
+    scale: np.ndarray | None = None
+
+    @property
+    def products(self) -> np.ndarray:
+        """Each pattern's (and creature's) share of the fitness: V L, times the arrival factor."""
+        return fitness_mod.products(self.V, self.L, self.scale)
 
 
 class Simulator:
@@ -111,12 +130,13 @@ class Simulator:
         self.qpos, self.qvel, self.ctrl = b.bind("qpos"), b.bind("qvel"), b.bind("ctrl")
         self.site_xpos, self.site_xmat = b.bind("site_xpos"), b.bind("site_xmat")
         self.xpos = b.bind("xpos")
+        self.com = b.bind("subtree_com")  # a creature's centre of mass: its root body's subtree
         # Fluids: our own water (with a surface) or our own air drag, both through xfrc_applied.
         self.water, self.air = fluids(world)
         if self.water is not None or self.air is not None:
             self.xfrc = b.bind("xfrc_applied")
             self.geom_xpos, self.geom_xmat = b.bind("geom_xpos"), b.bind("geom_xmat")
-            self.cvel, self.subtree_com = b.bind("cvel"), b.bind("subtree_com")
+            self.cvel, self.subtree_com = b.bind("cvel"), self.com
             self.xipos = b.bind("xipos")
         self.rows = nsim * world.n_creatures
         n = world.n_creatures
@@ -192,6 +212,10 @@ class Simulator:
         b.forward(stage=mujoco.mjtStage.mjSTAGE_VEL)
         static = np.stack([w.lights(p) for p in patterns])  # (n_pat, nl, 5); same count per pattern
         static = np.tile(static, (n_ind, 1, 1))
+        arrival_w = self.cfg.episode.arrival_weight
+        if arrival_w > 0:
+            goal = destinations(static)
+            d_start = self.destination_distance(goal)
         # Weights per row: row r = (sim s = i * n_pat + p, creature k) uses individual i.
         row_ind = np.repeat(np.arange(n_ind), n_pat * n_cre)
         weights, self.motor = self.policy.controllers(genomes, row_ind)
@@ -286,7 +310,17 @@ class Simulator:
             recorder.finish(self, steps)
         V = V.reshape(n_ind, n_pat, n_cre)
         L = L.reshape(n_ind, n_pat, n_cre)
-        fitness = fitness_mod.fitness(V, L)  # eq. (13)
+        scale = None
+        if arrival_w > 0:
+            a = fitness_mod.arrival(d_start, self.destination_distance(goal))
+            scale = (1.0 + arrival_w * a).reshape(n_ind, n_pat, n_cre)
+        fitness = fitness_mod.fitness(V, L, scale)  # eq. (13)
         bad = unstable.reshape(n_ind, n_pat).any(axis=1)
         fitness = np.where(bad | ~np.isfinite(fitness), -np.inf, fitness)
-        return EpisodeResult(fitness=fitness, V=V, L=L, unstable=bad)
+        return EpisodeResult(fitness=fitness, V=V, L=L, unstable=bad, scale=scale)
+
+    def destination_distance(self, goal: np.ndarray) -> np.ndarray:
+        """(nsim, ncre) horizontal distance from each creature's centre of mass to its simulation's
+        destination goal (nsim, 3); NaN where a simulation has none."""
+        com = self.com[:, self.world.root_body, :2]  # (nsim, ncre, 2)
+        return np.linalg.norm(com - goal[:, None, :2], axis=-1)

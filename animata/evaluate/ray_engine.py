@@ -134,7 +134,7 @@ class SliceWorker:
 
     def evaluate(self, genomes: np.ndarray):
         r = self.sim.run(np.asarray(genomes, dtype=np.float64), self.patterns, self.cfg.episode.steps)
-        return r.fitness, r.V, r.L, r.unstable
+        return r.fitness, r.V, r.L, r.unstable, r.scale
 
     def pid(self) -> int:
         return os.getpid()
@@ -214,7 +214,8 @@ class RayEvaluator:
                     self.actors[i] = self._new_actor(i)
                     refs[i] = self.actors[i].evaluate.remote(genomes[s])
         fit, V, L, bad = (np.concatenate([p[k] for p in parts]) for k in range(4))
-        return EpisodeResult(fitness=fit, V=V, L=L, unstable=bad)
+        scale = None if parts[0][4] is None else np.concatenate([p[4] for p in parts])
+        return EpisodeResult(fitness=fit, V=V, L=L, unstable=bad, scale=scale)
 
     def _report(self, refs: list, progress) -> None:
         """Call progress as slices finish (a failed slice counts as finished; it is retried below)."""

@@ -184,3 +184,71 @@ def test_a_horizontal_run_scores_differently_from_3d_and_replays_exactly(tmp_pat
     for p in range(len(best["pattern_fitness"])):
         _, traj = replay_run(tmp_path / "r", p)
         assert traj.meta["pattern_fitness"] == best["pattern_fitness"][p]
+
+
+def test_the_arrival_share_is_the_part_of_the_start_distance_closed():
+    a = fitness.arrival(np.array([2.0, 2.0, 2.0, 2.0, 0.0, np.nan]), np.array([0.5, 0.0, 3.0, 2.0, 1.0, 1.0]))
+    assert a.tolist() == [0.75, 1.0, 0.0, 0.0, 0.0, 0.0]  # further than at the start, or no destination: 0
+    V, L = np.array([[[2.0], [3.0]]]), np.array([[[5.0], [7.0]]])
+    assert fitness.fitness(V, L, None)[0] == 31.0  # eq. (13) exactly
+    assert fitness.fitness(V, L, np.array([[[1.0 + 4 * 0.75], [1.0]]]))[0] == 2 * 5 * 4.0 + 21.0
+
+
+def test_arrival_weight_scales_each_pattern_by_the_way_its_centre_of_mass_closed(tmp_path):
+    """V and L are untouched; f = sum V L (1 + w a), with a measured here on a fresh MjData from the
+    start pose and the end state; a run with it records the weight and replays exactly."""
+    import json
+    import mujoco
+    from animata.evaluate.bench import bench_setup
+    from animata.evaluate.episode import Simulator
+    from animata.run import evolve
+    from animata.run.replay import replay_run
+    from animata import config
+    res, sims = {}, {}
+    for w in (0.0, 3.0):
+        cfg, world, patterns, genomes, nsim = bench_setup("obstacle-course", 3, 150, 5,
+                                                          {"episode": {"physics": "fast", "arrival_weight": w}})
+        sims[w] = Simulator(world, cfg, nsim, nthread=1)
+        res[w] = sims[w].run(genomes, patterns, 150)
+    assert res[0.0].scale is None
+    assert np.array_equal(res[0.0].V, res[3.0].V) and np.array_equal(res[0.0].L, res[3.0].L)
+    d = mujoco.MjData(world.model)
+    root = world.root_body[0]
+
+    def com_distance(qpos, p):
+        d.qpos[:] = qpos
+        mujoco.mj_forward(world.model, d)
+        lights = world.lights(p)
+        goal = lights[int(np.argmax(np.where(lights[:, 3] > 0, lights[:, 3], -np.inf))), :2]
+        return float(np.hypot(*(d.subtree_com[root, :2] - goal)))
+
+    a = np.empty((3, len(patterns)))
+    for s in range(nsim):
+        i, p = divmod(s, len(patterns))
+        a[i, p] = max(0.0, 1.0 - com_distance(sims[3.0].qpos[s], p) / com_distance(world.initial_qpos(p), p))
+    assert res[3.0].scale[..., 0] == pytest.approx(1.0 + 3.0 * a, abs=1e-12)
+    assert (a > 0).any()  # some of these random genomes do get closer in 2.5 s
+    want = ((res[0.0].V * res[0.0].L)[..., 0] * (1.0 + 3.0 * a)).sum(axis=1)
+    assert res[3.0].fitness == pytest.approx(want, rel=1e-12)
+    cfg = config.build("quick", overrides={"run": {"generations": 1, "seed": 2, "workers": 1, "scenario": "obstacle-course"},
+                                           "ga": {"population": 4, "elite": 1},
+                                           "episode": {"steps": 90, "arrival_weight": 3.0, "physics": "fast"}})
+    evolve(cfg, tmp_path / "r", progress=False)
+    best = json.loads((tmp_path / "r" / "best.json").read_text())
+    assert "arrival_weight = 3.0" in (tmp_path / "r" / "config.toml").read_text()
+    assert best["fitness"] == pytest.approx(sum(best["pattern_fitness"]), rel=1e-12)
+    for p in range(len(best["pattern_fitness"])):
+        _, traj = replay_run(tmp_path / "r", p)
+        assert traj.meta["pattern_fitness"] == best["pattern_fitness"][p]
+
+
+def test_arrival_weight_is_checked_and_old_runs_keep_eq_13():
+    from animata import config
+    from animata.errors import UserError
+    for bad in (-1.0, float("nan"), 1000.0):
+        with pytest.raises(UserError, match="arrival_weight"):
+            config.build("quick", overrides={"episode": {"arrival_weight": bad}})
+    with pytest.raises(UserError, match="not supported by --engine warp"):
+        config.build("quick", overrides={"episode": {"arrival_weight": 1.0}, "run": {"engine": "warp"}})
+    assert config.build("quick").episode.arrival_weight == 0.0
+    assert config.LEGACY[("episode", "arrival_weight")] == 0.0

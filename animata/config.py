@@ -94,6 +94,10 @@ class EpisodeSection:
     # facing the light from afar from being at it; this pays for being there when time is up
     # (docs/paper.md, "Arriving counts"). 0 = eq. (13) exactly.
     arrival_weight: float = 0.0
+    # When a (above) is measured: "end" = once, when time is up; "mean" = its mean over every
+    # control period of the episode, so that arriving early and staying pays and walking on past
+    # the destination loses what it had earned (docs/paper.md, "Staying counts").
+    arrival_measure: str = "end"
 
 
 @dataclass
@@ -281,6 +285,8 @@ def validate(cfg: Config) -> Config:
          "per control period): use --engine local or ray")
     need(0.0 <= cfg.episode.arrival_weight <= 100.0,
          f"episode.arrival_weight must be in [0, 100], got {cfg.episode.arrival_weight}")
+    need(cfg.episode.arrival_measure in ("end", "mean"),
+         f"episode.arrival_measure must be \"end\" or \"mean\", got {cfg.episode.arrival_measure!r}")
     need(cfg.episode.arrival_weight == 0.0 or cfg.run.engine != "warp",
          "episode.arrival_weight is not supported by --engine warp yet (its fitness kernel computes eq. (13) "
          "only): use --engine local or ray")
@@ -356,7 +362,7 @@ LEGACY = {("ann", "light_gain"): 1.0, ("cpg", "posture"): 0.0, ("ann", "inputs")
           ("ann", "light_skip"): False, ("episode", "physics"): "standard",
           ("run", "device"): "", ("ann", "pressure_gain"): 1.0, ("cpg", "phase_modulation"): 0.0,
           ("episode", "propulsion_window"): 0.0, ("episode", "propulsion_plane"): "3d", ("cpg", "medium_synapses"): False,
-          ("episode", "arrival_weight"): 0.0}
+          ("episode", "arrival_weight"): 0.0, ("episode", "arrival_measure"): "end"}
 
 
 def from_dict(values: dict, source: str) -> Config:

@@ -213,9 +213,12 @@ class Simulator:
         static = np.stack([w.lights(p) for p in patterns])  # (n_pat, nl, 5); same count per pattern
         static = np.tile(static, (n_ind, 1, 1))
         arrival_w = self.cfg.episode.arrival_weight
+        arrival_mean = arrival_w > 0 and self.cfg.episode.arrival_measure == "mean"
         if arrival_w > 0:
             goal = destinations(static)
             d_start = self.destination_distance(goal)
+            if arrival_mean:  # sum over control periods of a, read after each period's physics
+                a_sum = np.zeros((self.nsim, n_cre))
         # Weights per row: row r = (sim s = i * n_pat + p, creature k) uses individual i.
         row_ind = np.repeat(np.arange(n_ind), n_pat * n_cre)
         weights, self.motor = self.policy.controllers(genomes, row_ind)
@@ -278,6 +281,9 @@ class Simulator:
                 if (t + 1) % window == 0 or t + 1 == steps:  # it closes (the last one may be short)
                     V[p.sims] += fitness_mod.propulsive_velocity(win_pos[p.sims], pos1, win_axis[p.sims], dt, flat)
             L[p.sims] += fitness_mod.light_term(reading[..., 0])  # eq. (12)
+            if arrival_mean:
+                sl = p.sims
+                a_sum[sl] += fitness_mod.arrival(d_start[sl], self.destination_distance(goal[sl], sl))
 
         if len(parts) == 1:
             for t in range(steps):
@@ -312,15 +318,19 @@ class Simulator:
         L = L.reshape(n_ind, n_pat, n_cre)
         scale = None
         if arrival_w > 0:
-            a = fitness_mod.arrival(d_start, self.destination_distance(goal))
+            if arrival_mean:
+                a = a_sum / max(steps, 1)
+            else:
+                a = fitness_mod.arrival(d_start, self.destination_distance(goal))
             scale = (1.0 + arrival_w * a).reshape(n_ind, n_pat, n_cre)
         fitness = fitness_mod.fitness(V, L, scale)  # eq. (13)
         bad = unstable.reshape(n_ind, n_pat).any(axis=1)
         fitness = np.where(bad | ~np.isfinite(fitness), -np.inf, fitness)
         return EpisodeResult(fitness=fitness, V=V, L=L, unstable=bad, scale=scale)
 
-    def destination_distance(self, goal: np.ndarray) -> np.ndarray:
+    def destination_distance(self, goal: np.ndarray, sims: slice = slice(None)) -> np.ndarray:
         """(nsim, ncre) horizontal distance from each creature's centre of mass to its simulation's
-        destination goal (nsim, 3); NaN where a simulation has none."""
-        com = self.com[:, self.world.root_body, :2]  # (nsim, ncre, 2)
+        destination goal (nsim, 3); NaN where a simulation has none. sims: only these simulations
+        (goal holds their rows only)."""
+        com = self.com[sims][:, self.world.root_body, :2]  # (n, ncre, 2)
         return np.linalg.norm(com - goal[:, None, :2], axis=-1)

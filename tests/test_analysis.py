@@ -128,8 +128,26 @@ def test_path_metrics_speed_and_displacement():
     assert m["toward_m"] == pytest.approx(2.0)
     assert m["toward_bl"] == pytest.approx(4.0)
     assert m["straightness"] == pytest.approx(1.0)
+    assert m["within_1bl_s"] == 0.0 and m["within_1bl_last_half"] == 0.0  # ends 3 m = 6 BL short
     away = gait.path_metrics(com, FPS, 0.5, np.array([5.0, 0.0, 0.0]), flee=True)
     assert away["toward_m"] == pytest.approx(-2.0)
+
+
+def test_path_metrics_tell_staying_at_the_destination_from_walking_past_it():
+    """2 m along x at 0.2 m/s past a target at x = 1 m, BL 0.5 m: within 1 BL from x = 0.5 to 1.5 m,
+    i.e. from 2.5 s to 7.5 s = 5 s, and 5 s of the second half's 5 s: 2.5 s, a share of one half."""
+    T = 601
+    com = np.stack([np.linspace(0, 2.0, T), np.zeros(T), np.zeros(T)], axis=1)
+    past = gait.path_metrics(com, FPS, 0.5, np.array([1.0, 0.0, 0.0]))
+    assert past["within_1bl_s"] == pytest.approx(5.0, abs=2 / FPS)
+    assert past["within_1bl_last_half"] == pytest.approx(0.5, abs=2 / T)
+    # the same approach, then circling the target at 0.3 m from 5 s on: the whole second half is near
+    x = np.minimum(np.linspace(0, 2.0, T), 1.0 - 0.3)
+    ang = np.clip(np.arange(T) - 300, 0, None) * 0.05
+    stay = np.stack([np.where(np.arange(T) < 300, x, 1.0 - 0.3 * np.cos(ang)), np.where(np.arange(T) < 300, 0.0,
+                     0.3 * np.sin(ang)), np.zeros(T)], axis=1)
+    m = gait.path_metrics(stay, FPS, 0.5, np.array([1.0, 0.0, 0.0]))
+    assert m["within_1bl_last_half"] == 1.0 and m["final_distance_m"] == pytest.approx(0.3)
 
 
 def test_cost_of_transport_known_work():

@@ -242,6 +242,58 @@ def test_arrival_weight_scales_each_pattern_by_the_way_its_centre_of_mass_closed
         assert traj.meta["pattern_fitness"] == best["pattern_fitness"][p]
 
 
+def test_arrival_measured_as_a_mean_averages_the_share_over_every_control_period(tmp_path):
+    """episode.arrival_measure = "mean": a is the mean over control periods of the share closed after
+    each period's physics, read here from the live state on a fresh MjData; V and L are untouched,
+    and a run with it replays best.json's pattern fitness exactly."""
+    import json
+    import mujoco
+    from animata.evaluate.bench import bench_setup
+    from animata.evaluate.episode import Simulator
+    from animata.run import evolve
+    from animata.run.replay import replay_run
+    from animata import config
+    steps, res = 120, {}
+    for measure in ("end", "mean"):
+        cfg, world, patterns, genomes, nsim = bench_setup(
+            "obstacle-course", 3, steps, 5,
+            {"episode": {"physics": "fast", "arrival_weight": 3.0, "arrival_measure": measure}})
+        sim = Simulator(world, cfg, nsim, nthread=1)
+        states = []
+        res[measure] = sim.run(genomes, patterns, steps, progress=lambda t: states.append(sim.qpos.copy()))
+    assert np.array_equal(res["end"].V, res["mean"].V) and np.array_equal(res["end"].L, res["mean"].L)
+    d = mujoco.MjData(world.model)
+    root = world.root_body[0]
+
+    def com_distance(qpos, p):
+        d.qpos[:] = qpos
+        mujoco.mj_forward(world.model, d)
+        lights = world.lights(p)
+        goal = lights[int(np.argmax(np.where(lights[:, 3] > 0, lights[:, 3], -np.inf))), :2]
+        return float(np.hypot(*(d.subtree_com[root, :2] - goal)))
+
+    assert len(states) == steps
+    a_end, a_mean = np.empty((3, len(patterns))), np.zeros((3, len(patterns)))
+    for s in range(nsim):
+        i, p = divmod(s, len(patterns))
+        d0 = com_distance(world.initial_qpos(p), p)
+        shares = [max(0.0, 1.0 - com_distance(q[s], p) / d0) for q in states]
+        a_mean[i, p], a_end[i, p] = np.mean(shares), shares[-1]
+    assert res["mean"].scale[..., 0] == pytest.approx(1.0 + 3.0 * a_mean, abs=1e-12)
+    assert res["end"].scale[..., 0] == pytest.approx(1.0 + 3.0 * a_end, abs=1e-12)
+    assert (a_mean > 0).any() and not np.allclose(a_mean, a_end)  # the two measures differ
+    cfg = config.build("quick", overrides={"run": {"generations": 1, "seed": 2, "workers": 1, "scenario": "obstacle-course"},
+                                           "ga": {"population": 4, "elite": 1},
+                                           "episode": {"steps": 90, "arrival_weight": 3.0, "arrival_measure": "mean",
+                                                       "physics": "fast"}})
+    evolve(cfg, tmp_path / "r", progress=False)
+    best = json.loads((tmp_path / "r" / "best.json").read_text())
+    assert 'arrival_measure = "mean"' in (tmp_path / "r" / "config.toml").read_text()
+    for p in range(len(best["pattern_fitness"])):
+        _, traj = replay_run(tmp_path / "r", p)
+        assert traj.meta["pattern_fitness"] == best["pattern_fitness"][p]
+
+
 def test_arrival_weight_is_checked_and_old_runs_keep_eq_13():
     from animata import config
     from animata.errors import UserError
@@ -252,3 +304,6 @@ def test_arrival_weight_is_checked_and_old_runs_keep_eq_13():
         config.build("quick", overrides={"episode": {"arrival_weight": 1.0}, "run": {"engine": "warp"}})
     assert config.build("quick").episode.arrival_weight == 0.0
     assert config.LEGACY[("episode", "arrival_weight")] == 0.0
+    with pytest.raises(UserError, match="arrival_measure"):
+        config.build("quick", overrides={"episode": {"arrival_measure": "last"}})
+    assert config.build("quick").episode.arrival_measure == "end" == config.LEGACY[("episode", "arrival_measure")]

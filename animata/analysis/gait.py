@@ -209,9 +209,14 @@ def path_metrics(com: np.ndarray, fps: float, length_m: float, target: np.ndarra
         t = np.asarray(target)[:2]
         d0, d1 = float(np.linalg.norm(t - xy[0])), float(np.linalg.norm(t - xy[-1]))
         toward = (d1 - d0) if flee else (d0 - d1)
+        dist = np.linalg.norm(t - xy, axis=1)
+        near = dist <= length_m  # within one body length of the target
         out.update({"start_distance_m": d0, "final_distance_m": d1,
-                    "min_distance_m": float(np.linalg.norm(t - xy, axis=1).min()),
-                    "toward_m": toward, "toward_bl": toward / length_m})
+                    "min_distance_m": float(dist.min()),
+                    "toward_m": toward, "toward_bl": toward / length_m,
+                    # staying, not passing: time within 1 BL, and its share of the second half
+                    "within_1bl_s": float(near.sum()) / fps,
+                    "within_1bl_last_half": float(near[len(near) // 2:].mean())})
     return out
 
 
@@ -382,7 +387,8 @@ def analyze_trajectory(traj, model, skip_s: float = metrics.GAIT_SKIP_S, min_med
         # path metrics over the whole episode; gait metrics without the transient
         for key in ("duration_s", "path_length_m", "net_displacement_m", "speed_m_s", "speed_bl_s",
                     "straightness", "start_distance_m", "final_distance_m", "min_distance_m", "toward_m",
-                    "toward_bl", "heading_error_mean_deg", "heading_error_final_deg", "cost_of_transport"):
+                    "toward_bl", "within_1bl_s", "within_1bl_last_half", "heading_error_mean_deg",
+                    "heading_error_final_deg", "cost_of_transport"):
             if key in whole:
                 rec[key] = whole[key]
         for key in ("body_wave", "stride_bl_per_cycle", "duty_factor", "mean_duty_factor", "touchdowns_hz",

@@ -106,6 +106,10 @@ def headline(model, traj, k: int = 0, length_m: float | None = None, skip_s: flo
 
 DEFINITIONS = {
     "speed_bl_s": "net horizontal displacement of the centre of mass, first to last frame, / duration / body length",
+    "within_1bl_s": "time the centre of mass spends within one body length (horizontally) of the destination",
+    "within_1bl_last_half": "share of the frames of the episode's second half with the centre of mass within one "
+                            "body length of the destination: near 1 = it stays (or circles) there, 0 = it is "
+                            "elsewhere at the end or walked on past",
     "duty_factor": "fraction of frames with the foot on the ground, from t = 1 s (at most a quarter of the "
                    "episode: the start-up is left out) to the end",
 }

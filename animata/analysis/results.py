@@ -30,7 +30,7 @@ def _one(run, pattern, **kw):
 
 def _summary(r: dict) -> dict:
     c = r["creatures"]
-    keys = ("gait", "speed_bl_s", "toward_m", "toward_bl", "final_distance_m", "min_distance_m",
+    keys = ("gait", "speed_bl_s", "toward_m", "toward_bl", "final_distance_m", "min_distance_m", "within_1bl_last_half",
             "heading_error_mean_deg", "heading_error_final_deg", "mean_duty_factor", "touchdowns_hz",
             "stride_bl_per_cycle", "submerged_fraction", "cost_of_transport", "obstacle_contact_events",
             "obstacle_contact_frames", "creature_contact_events", "creature_contact_frames")
@@ -95,7 +95,8 @@ def markdown(res: dict) -> str:
                 r["pattern"] = f"{r['pattern']} {who.replace('_', '-')}"
                 rows.append(r)
         cols = [("pattern", "pattern / genome", "s"), ("final_distance_m", "final dist. m", ".2f"),
-                ("min_distance_m", "min dist. m", ".2f"), ("toward_bl", "toward BL", ".2f"),
+                ("min_distance_m", "min dist. m", ".2f"), ("within_1bl_last_half", "2nd half within 1 BL", ".2f"),
+                ("toward_bl", "toward BL", ".2f"),
                 ("obstacle_contact_events", "obstacle events", "s"), ("obstacle_contact_frames", "obstacle frames", "s"),
                 ("heading_error_mean_deg", "heading err. deg", ".0f"), ("gait", "gait", "s")]
         out += [table(rows, cols), ""]

@@ -6,7 +6,8 @@ lost, docs/paper.md). L = sum over steps and sensors of S_L. f = sum over start 
 
 Beyond the paper (off by default): episode.arrival_weight w scales each V_p L_p by 1 + w a_p, where
 a_p is the share of the start distance to the destination that the creature has closed by the end
-(docs/paper.md, "Arriving counts").
+(docs/paper.md, "Arriving counts"), or with episode.arrival_measure = "mean" that share averaged
+over every control period ("Staying counts").
 """
 from __future__ import annotations
 

@@ -130,13 +130,14 @@ class Simulator:
         self.qpos, self.qvel, self.ctrl = b.bind("qpos"), b.bind("qvel"), b.bind("ctrl")
         self.site_xpos, self.site_xmat = b.bind("site_xpos"), b.bind("site_xmat")
         self.xpos = b.bind("xpos")
-        self.com = b.bind("subtree_com")  # a creature's centre of mass: its root body's subtree
+        # a creature's centre of mass is its root body's subtree centre of mass
+        self.subtree_com = b.bind("subtree_com")
         # Fluids: our own water (with a surface) or our own air drag, both through xfrc_applied.
         self.water, self.air = fluids(world)
         if self.water is not None or self.air is not None:
             self.xfrc = b.bind("xfrc_applied")
             self.geom_xpos, self.geom_xmat = b.bind("geom_xpos"), b.bind("geom_xmat")
-            self.cvel, self.subtree_com = b.bind("cvel"), self.com
+            self.cvel = b.bind("cvel")
             self.xipos = b.bind("xipos")
         self.rows = nsim * world.n_creatures
         n = world.n_creatures
@@ -332,5 +333,5 @@ class Simulator:
         """(nsim, ncre) horizontal distance from each creature's centre of mass to its simulation's
         destination goal (nsim, 3); NaN where a simulation has none. sims: only these simulations
         (goal holds their rows only)."""
-        com = self.com[sims][:, self.world.root_body, :2]  # (n, ncre, 2)
+        com = self.subtree_com[sims][:, self.world.root_body, :2]  # (n, ncre, 2)
         return np.linalg.norm(com - goal[:, None, :2], axis=-1)

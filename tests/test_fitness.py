@@ -194,11 +194,26 @@ def test_the_arrival_share_is_the_part_of_the_start_distance_closed():
     assert fitness.fitness(V, L, np.array([[[1.0 + 4 * 0.75], [1.0]]]))[0] == 2 * 5 * 4.0 + 21.0
 
 
+def _com_distance_on_fresh_data(world):
+    """distance(qpos, pattern): the first creature's centre of mass (its root's subtree centre of
+    mass after mj_forward on a fresh MjData) to the pattern's brightest positive light, horizontally."""
+    import mujoco
+    d = mujoco.MjData(world.model)
+    root = world.root_body[0]
+
+    def com_distance(qpos, p):
+        d.qpos[:] = qpos
+        mujoco.mj_forward(world.model, d)
+        lights = world.lights(p)
+        goal = lights[int(np.argmax(np.where(lights[:, 3] > 0, lights[:, 3], -np.inf))), :2]
+        return float(np.hypot(*(d.subtree_com[root, :2] - goal)))
+    return com_distance
+
+
 def test_arrival_weight_scales_each_pattern_by_the_way_its_centre_of_mass_closed(tmp_path):
     """V and L are untouched; f = sum V L (1 + w a), with a measured here on a fresh MjData from the
     start pose and the end state; a run with it records the weight and replays exactly."""
     import json
-    import mujoco
     from animata.evaluate.bench import bench_setup
     from animata.evaluate.episode import Simulator
     from animata.run import evolve
@@ -212,15 +227,7 @@ def test_arrival_weight_scales_each_pattern_by_the_way_its_centre_of_mass_closed
         res[w] = sims[w].run(genomes, patterns, 150)
     assert res[0.0].scale is None
     assert np.array_equal(res[0.0].V, res[3.0].V) and np.array_equal(res[0.0].L, res[3.0].L)
-    d = mujoco.MjData(world.model)
-    root = world.root_body[0]
-
-    def com_distance(qpos, p):
-        d.qpos[:] = qpos
-        mujoco.mj_forward(world.model, d)
-        lights = world.lights(p)
-        goal = lights[int(np.argmax(np.where(lights[:, 3] > 0, lights[:, 3], -np.inf))), :2]
-        return float(np.hypot(*(d.subtree_com[root, :2] - goal)))
+    com_distance = _com_distance_on_fresh_data(world)
 
     a = np.empty((3, len(patterns)))
     for s in range(nsim):
@@ -247,7 +254,6 @@ def test_arrival_measured_as_a_mean_averages_the_share_over_every_control_period
     each period's physics, read here from the live state on a fresh MjData; V and L are untouched,
     and a run with it replays best.json's pattern fitness exactly."""
     import json
-    import mujoco
     from animata.evaluate.bench import bench_setup
     from animata.evaluate.episode import Simulator
     from animata.run import evolve
@@ -262,15 +268,7 @@ def test_arrival_measured_as_a_mean_averages_the_share_over_every_control_period
         states = []
         res[measure] = sim.run(genomes, patterns, steps, progress=lambda t: states.append(sim.qpos.copy()))
     assert np.array_equal(res["end"].V, res["mean"].V) and np.array_equal(res["end"].L, res["mean"].L)
-    d = mujoco.MjData(world.model)
-    root = world.root_body[0]
-
-    def com_distance(qpos, p):
-        d.qpos[:] = qpos
-        mujoco.mj_forward(world.model, d)
-        lights = world.lights(p)
-        goal = lights[int(np.argmax(np.where(lights[:, 3] > 0, lights[:, 3], -np.inf))), :2]
-        return float(np.hypot(*(d.subtree_com[root, :2] - goal)))
+    com_distance = _com_distance_on_fresh_data(world)
 
     assert len(states) == steps
     a_end, a_mean = np.empty((3, len(patterns))), np.zeros((3, len(patterns)))

@@ -96,19 +96,27 @@ def test_a_bad_propulsion_window_is_refused_in_one_line():
         config.build("quick", overrides={"episode": {"propulsion_window": 5.0}, "run": {"engine": "warp"}})
 
 
-def test_a_run_with_a_propulsion_window_replays_its_fitness_exactly(tmp_path):
+def _tiny_run_replays_exactly(tmp_path, episode: dict, scenario: str | None = None) -> tuple[dict, str]:
+    """A 1-generation run of 4 with these episode keys (fast physics); every pattern's replay must
+    give best.json's pattern fitness exactly. Returns best.json and the run's config.toml text."""
     import json
     from animata import config
     from animata.run import evolve
     from animata.run.replay import replay_run
-    cfg = config.build("quick", overrides={"run": {"generations": 1, "seed": 2, "workers": 1},
-                                           "ga": {"population": 4, "elite": 1},
-                                           "episode": {"steps": 90, "propulsion_window": 0.5, "physics": "fast"}})
+    run = {"generations": 1, "seed": 2, "workers": 1} | ({"scenario": scenario} if scenario else {})
+    cfg = config.build("quick", overrides={"run": run, "ga": {"population": 4, "elite": 1},
+                                           "episode": {"physics": "fast"} | episode})
     evolve(cfg, tmp_path / "r", progress=False)
     best = json.loads((tmp_path / "r" / "best.json").read_text())
-    for p in range(4):
+    for p in range(len(best["pattern_fitness"])):
         _, traj = replay_run(tmp_path / "r", p)
         assert traj.meta["pattern_fitness"] == best["pattern_fitness"][p]
+    return best, (tmp_path / "r" / "config.toml").read_text()
+
+
+def test_a_run_with_a_propulsion_window_replays_its_fitness_exactly(tmp_path):
+    best, _ = _tiny_run_replays_exactly(tmp_path, {"steps": 90, "propulsion_window": 0.5})
+    assert len(best["pattern_fitness"]) == 4
 
 
 def bobbing(steps=240, dt=1 / 60, freq=1.5, heave=0.05, pitch_deg=30.0):
@@ -161,10 +169,6 @@ def test_propulsion_plane_is_checked_recorded_and_old_runs_keep_3d():
 
 
 def test_a_horizontal_run_scores_differently_from_3d_and_replays_exactly(tmp_path):
-    import json
-    from animata import config
-    from animata.run import evolve
-    from animata.run.replay import replay_run
     from animata.evaluate.bench import bench_setup
     from animata.evaluate.episode import Simulator
     res = {}
@@ -174,16 +178,8 @@ def test_a_horizontal_run_scores_differently_from_3d_and_replays_exactly(tmp_pat
         res[plane] = Simulator(w, cfg, nsim, nthread=1).run(genomes, patterns, 120)
     assert np.array_equal(res["3d"].L, res["horizontal"].L)  # the light term is untouched
     assert not np.allclose(res["3d"].V, res["horizontal"].V)  # in water they bob: V differs
-    cfg = config.build("quick", overrides={"run": {"generations": 1, "seed": 2, "workers": 1, "scenario": "water"},
-                                           "ga": {"population": 4, "elite": 1},
-                                           "episode": {"steps": 60, "propulsion_plane": "horizontal",
-                                                       "physics": "fast"}})
-    evolve(cfg, tmp_path / "r", progress=False)
-    best = json.loads((tmp_path / "r" / "best.json").read_text())
-    assert 'propulsion_plane = "horizontal"' in (tmp_path / "r" / "config.toml").read_text()
-    for p in range(len(best["pattern_fitness"])):
-        _, traj = replay_run(tmp_path / "r", p)
-        assert traj.meta["pattern_fitness"] == best["pattern_fitness"][p]
+    _, toml = _tiny_run_replays_exactly(tmp_path, {"steps": 60, "propulsion_plane": "horizontal"}, "water")
+    assert 'propulsion_plane = "horizontal"' in toml
 
 
 def test_the_arrival_share_is_the_part_of_the_start_distance_closed():
@@ -213,12 +209,8 @@ def _com_distance_on_fresh_data(world):
 def test_arrival_weight_scales_each_pattern_by_the_way_its_centre_of_mass_closed(tmp_path):
     """V and L are untouched; f = sum V L (1 + w a), with a measured here on a fresh MjData from the
     start pose and the end state; a run with it records the weight and replays exactly."""
-    import json
     from animata.evaluate.bench import bench_setup
     from animata.evaluate.episode import Simulator
-    from animata.run import evolve
-    from animata.run.replay import replay_run
-    from animata import config
     res, sims = {}, {}
     for w in (0.0, 3.0):
         cfg, world, patterns, genomes, nsim = bench_setup("obstacle-course", 3, 150, 5,
@@ -237,28 +229,17 @@ def test_arrival_weight_scales_each_pattern_by_the_way_its_centre_of_mass_closed
     assert (a > 0).any()  # some of these random genomes do get closer in 2.5 s
     want = ((res[0.0].V * res[0.0].L)[..., 0] * (1.0 + 3.0 * a)).sum(axis=1)
     assert res[3.0].fitness == pytest.approx(want, rel=1e-12)
-    cfg = config.build("quick", overrides={"run": {"generations": 1, "seed": 2, "workers": 1, "scenario": "obstacle-course"},
-                                           "ga": {"population": 4, "elite": 1},
-                                           "episode": {"steps": 90, "arrival_weight": 3.0, "physics": "fast"}})
-    evolve(cfg, tmp_path / "r", progress=False)
-    best = json.loads((tmp_path / "r" / "best.json").read_text())
-    assert "arrival_weight = 3.0" in (tmp_path / "r" / "config.toml").read_text()
+    best, toml = _tiny_run_replays_exactly(tmp_path, {"steps": 90, "arrival_weight": 3.0}, "obstacle-course")
+    assert "arrival_weight = 3.0" in toml
     assert best["fitness"] == pytest.approx(sum(best["pattern_fitness"]), rel=1e-12)
-    for p in range(len(best["pattern_fitness"])):
-        _, traj = replay_run(tmp_path / "r", p)
-        assert traj.meta["pattern_fitness"] == best["pattern_fitness"][p]
 
 
 def test_arrival_measured_as_a_mean_averages_the_share_over_every_control_period(tmp_path):
     """episode.arrival_measure = "mean": a is the mean over control periods of the share closed after
     each period's physics, read here from the live state on a fresh MjData; V and L are untouched,
     and a run with it replays best.json's pattern fitness exactly."""
-    import json
     from animata.evaluate.bench import bench_setup
     from animata.evaluate.episode import Simulator
-    from animata.run import evolve
-    from animata.run.replay import replay_run
-    from animata import config
     steps, res = 120, {}
     for measure in ("end", "mean"):
         cfg, world, patterns, genomes, nsim = bench_setup(
@@ -280,16 +261,9 @@ def test_arrival_measured_as_a_mean_averages_the_share_over_every_control_period
     assert res["mean"].scale[..., 0] == pytest.approx(1.0 + 3.0 * a_mean, abs=1e-12)
     assert res["end"].scale[..., 0] == pytest.approx(1.0 + 3.0 * a_end, abs=1e-12)
     assert (a_mean > 0).any() and not np.allclose(a_mean, a_end)  # the two measures differ
-    cfg = config.build("quick", overrides={"run": {"generations": 1, "seed": 2, "workers": 1, "scenario": "obstacle-course"},
-                                           "ga": {"population": 4, "elite": 1},
-                                           "episode": {"steps": 90, "arrival_weight": 3.0, "arrival_measure": "mean",
-                                                       "physics": "fast"}})
-    evolve(cfg, tmp_path / "r", progress=False)
-    best = json.loads((tmp_path / "r" / "best.json").read_text())
-    assert 'arrival_measure = "mean"' in (tmp_path / "r" / "config.toml").read_text()
-    for p in range(len(best["pattern_fitness"])):
-        _, traj = replay_run(tmp_path / "r", p)
-        assert traj.meta["pattern_fitness"] == best["pattern_fitness"][p]
+    _, toml = _tiny_run_replays_exactly(tmp_path, {"steps": 90, "arrival_weight": 3.0, "arrival_measure": "mean"},
+                                        "obstacle-course")
+    assert 'arrival_measure = "mean"' in toml
 
 
 def test_arrival_weight_is_checked_and_old_runs_keep_eq_13():

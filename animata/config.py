@@ -88,6 +88,13 @@ class EpisodeSection:
     # earns V on the spot under "3d" (docs/paper.md, "Bobbing on the spot"); "horizontal" pays
     # for ground covered only. On flat ground the two are nearly the same.
     propulsion_plane: str = "3d"
+    # The axis eq. (11) projects each sensor's velocity on: "optical" = its optical axis, the
+    # literal reading; "destination" = the horizontal direction from the sensor to the destination
+    # (the brightest positive light; the optical axis where there is none), taken at the window's
+    # start, and each pattern's V floored at 0. V then pays for ground gained toward the
+    # destination only: walking on past it pays back what approaching earned, and stopping there
+    # costs nothing (docs/paper.md, "Propulsion toward the destination").
+    propulsion_axis: str = "optical"
     # Not in the paper: each pattern's V L (eq. 13) times 1 + arrival_weight x a, a = the share of
     # its start distance to the destination (the brightest positive light) that the creature's
     # centre of mass has closed at the end of the episode, in [0, 1]. Eq. (1) and (12) cannot tell
@@ -287,6 +294,11 @@ def validate(cfg: Config) -> Config:
          f"episode.arrival_weight must be in [0, 100], got {cfg.episode.arrival_weight}")
     need(cfg.episode.arrival_measure in ("end", "mean"),
          f"episode.arrival_measure must be \"end\" or \"mean\", got {cfg.episode.arrival_measure!r}")
+    need(cfg.episode.propulsion_axis in ("optical", "destination"),
+         f"episode.propulsion_axis must be \"optical\" or \"destination\", got {cfg.episode.propulsion_axis!r}")
+    need(cfg.episode.propulsion_axis == "optical" or cfg.run.engine != "warp",
+         "episode.propulsion_axis = \"destination\" is not supported by --engine warp yet (its fitness kernel "
+         "projects eq. (11) on the optical axis)")
     need(cfg.episode.arrival_weight == 0.0 or cfg.run.engine != "warp",
          "episode.arrival_weight is not supported by --engine warp yet (its fitness kernel computes eq. (13) "
          "only): use --engine local or ray")
@@ -362,7 +374,8 @@ LEGACY = {("ann", "light_gain"): 1.0, ("cpg", "posture"): 0.0, ("ann", "inputs")
           ("ann", "light_skip"): False, ("episode", "physics"): "standard",
           ("run", "device"): "", ("ann", "pressure_gain"): 1.0, ("cpg", "phase_modulation"): 0.0,
           ("episode", "propulsion_window"): 0.0, ("episode", "propulsion_plane"): "3d", ("cpg", "medium_synapses"): False,
-          ("episode", "arrival_weight"): 0.0, ("episode", "arrival_measure"): "end"}
+          ("episode", "arrival_weight"): 0.0, ("episode", "arrival_measure"): "end",
+          ("episode", "propulsion_axis"): "optical"}
 
 
 def from_dict(values: dict, source: str) -> Config:

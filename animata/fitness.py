@@ -7,7 +7,9 @@ lost, docs/paper.md). L = sum over steps and sensors of S_L. f = sum over start 
 Beyond the paper (off by default): episode.arrival_weight w scales each V_p L_p by 1 + w a_p, where
 a_p is the share of the start distance to the destination that the creature has closed by the end
 (docs/paper.md, "Arriving counts"), or with episode.arrival_measure = "mean" that share averaged
-over every control period ("Staying counts").
+over every control period ("Staying counts"). episode.propulsion_axis = "destination" projects
+eq. (11) on the direction to the destination instead of the optical axis ("Propulsion toward the
+destination").
 """
 from __future__ import annotations
 
@@ -24,6 +26,19 @@ def propulsive_velocity(pos0: np.ndarray, pos1: np.ndarray, axis0: np.ndarray, d
     """
     d = 2 if horizontal else 3  # x, y (, z): a slice of all three is the literal term exactly
     return np.einsum("...kd,...kd->...", (pos1[..., :d] - pos0[..., :d]) / dt, axis0[..., :d])
+
+
+def toward(pos: np.ndarray, goal: np.ndarray, axis: np.ndarray) -> np.ndarray:
+    """Unit horizontal directions from sensors to their destination (episode.propulsion_axis =
+    "destination"). pos, axis: (n, ..., 3) sensor positions and optical axes; goal: (n, 3), NaN where
+    a simulation has no destination: there the optical axis is kept. A sensor at the destination's
+    own x, y gets a zero direction (it cannot approach further)."""
+    g = goal.reshape(goal.shape[:1] + (1,) * (pos.ndim - 2) + (3,))
+    d = np.zeros_like(pos)
+    d[..., :2] = g[..., :2] - pos[..., :2]
+    r = np.sqrt((d[..., :2] ** 2).sum(axis=-1, keepdims=True))
+    d = np.where(r > 1e-9, d / np.maximum(r, 1e-9), 0.0)
+    return np.where(np.isnan(g[..., :1]), axis, d)
 
 
 def light_term(s_l: np.ndarray) -> np.ndarray:

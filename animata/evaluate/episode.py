@@ -215,8 +215,10 @@ class Simulator:
         static = np.tile(static, (n_ind, 1, 1))
         arrival_w = self.cfg.episode.arrival_weight
         arrival_mean = arrival_w > 0 and self.cfg.episode.arrival_measure == "mean"
-        if arrival_w > 0:
+        to_goal = self.cfg.episode.propulsion_axis == "destination"
+        if arrival_w > 0 or to_goal:
             goal = destinations(static)
+        if arrival_w > 0:
             d_start = self.destination_distance(goal)
             if arrival_mean:  # sum over control periods of a, read after each period's physics
                 a_sum = np.zeros((self.nsim, n_cre))
@@ -267,6 +269,8 @@ class Simulator:
             """Fitness terms of control period t that part i has just stepped."""
             p = parts[i]
             reading, pos0, axis0 = pending
+            if to_goal:  # eq. (11) along the line to the destination, not the optical axis
+                axis0 = fitness_mod.toward(pos0, goal[p.sims], axis0)
             if failed is not None:
                 unstable[failed] = True
             pos1 = self.site_xpos[p.sims][:, w.sensor_sites]
@@ -317,6 +321,8 @@ class Simulator:
             recorder.finish(self, steps)
         V = V.reshape(n_ind, n_pat, n_cre)
         L = L.reshape(n_ind, n_pat, n_cre)
+        if to_goal:  # net ground lost to the destination earns nothing rather than a negative V
+            V = np.maximum(V, 0.0)
         scale = None
         if arrival_w > 0:
             if arrival_mean:

@@ -279,3 +279,92 @@ def test_arrival_weight_is_checked_and_old_runs_keep_eq_13():
     with pytest.raises(UserError, match="arrival_measure"):
         config.build("quick", overrides={"episode": {"arrival_measure": "last"}})
     assert config.build("quick").episode.arrival_measure == "end" == config.LEGACY[("episode", "arrival_measure")]
+
+
+def test_propulsion_toward_the_destination_pays_for_ground_gained_and_not_for_walking_on_past():
+    """episode.propulsion_axis = "destination", on hand-built paths: two eyes walking 2 m straight at
+    a destination and stopping there earn 2 m per eye; walking on 2 m past it pays it all back (the
+    optical axis pays 4 m for that); circling at 0.5 m earns nothing; no destination keeps the axis."""
+    dt, goal = 1 / 60, np.array([[2.0, 0.0, 0.3]])
+
+    def v_toward(pos, axes, g=goal):
+        return sum(fitness.propulsive_velocity(pos[t], pos[t + 1], fitness.toward(pos[t][None], g, axes[t][None])[0],
+                                               dt) for t in range(len(pos) - 1)) * dt
+
+    pos, axes = straight_walk(0.5, 0.0, steps=240)  # 2 m in 4 s
+    gained = 2 * (math.hypot(2.0, 0.05) - 0.05)  # each eye is 0.05 m off the line: d_start - d_end
+    assert v_toward(pos, axes) == pytest.approx(gained, rel=5e-3)
+    stop = np.concatenate([pos, np.repeat(pos[-1:], 120, axis=0)])
+    assert v_toward(stop, np.broadcast_to(axes[0], stop.shape)) == pytest.approx(gained, rel=5e-3)
+    past, past_axes = straight_walk(0.5, 0.0, steps=480)  # on through it, 2 m beyond
+    assert abs(v_toward(past, past_axes)) < 0.02
+    assert accumulate(past, past_axes, np.array([2.0, 0.0, 0.3, 1.0, 0.0]))[0] * dt == pytest.approx(
+        2 * 4.0 * math.cos(math.radians(30)), rel=1e-6)
+    th = np.linspace(0, 2 * math.pi, 361)
+    ring = np.stack([2.0 + 0.5 * np.cos(th), 0.5 * np.sin(th), np.zeros_like(th)], axis=-1)[:, None, :]
+    tangent = np.stack([-np.sin(th), np.cos(th), np.zeros_like(th)], axis=-1)[:, None, :]
+    assert abs(v_toward(ring, tangent)) < 0.01 * 2 * math.pi * 0.5  # under 1 % of its path (chords cut in)
+    unit = fitness.toward(pos[:1], goal, axes[:1])
+    assert np.allclose(np.linalg.norm(unit, axis=-1), 1.0) and np.all(unit[..., 2] == 0)
+    no_goal = fitness.toward(pos[:1], np.full((1, 3), np.nan), axes[:1])
+    assert np.array_equal(no_goal, axes[:1])
+    at_goal = fitness.toward(np.array([[[2.0, 0.0, 0.1]]]), goal, axes[:1, :1])
+    assert np.array_equal(at_goal, np.zeros((1, 1, 3)))
+
+
+def test_propulsion_toward_the_destination_in_an_episode_matches_the_live_sensors(tmp_path):
+    """The Simulator's V under propulsion_axis = "destination" (per control period and over
+    0.5-s windows) is max(0, sum of each sensor's displacement projected on its horizontal direction
+    to the destination at the period's or window's start), recomputed from the live state on a fresh
+    MjData; L is untouched; a run with it replays best.json's pattern fitness exactly."""
+    import mujoco
+    from animata.evaluate.bench import bench_setup
+    from animata.evaluate.episode import Simulator
+    steps = 120
+    for window in (0.0, 0.5):
+        res = {}
+        for axis in ("optical", "destination"):
+            cfg, world, patterns, genomes, nsim = bench_setup(
+                "obstacle-course", 3, steps, 5,
+                {"episode": {"physics": "fast", "propulsion_axis": axis, "propulsion_window": window}})
+            sim = Simulator(world, cfg, nsim, nthread=1)
+            states = [sim.qpos.copy()]  # replaced by the start state below
+            res[axis] = sim.run(genomes, patterns, steps, progress=lambda t: states.append(sim.qpos.copy()))
+        assert np.array_equal(res["optical"].L, res["destination"].L)
+        d = mujoco.MjData(world.model)
+        sites = world.sensor_sites[0]
+        win = max(1, round(window * cfg.episode.control_hz))
+        dt = 1 / cfg.episode.control_hz
+        expect = np.zeros((3, len(patterns)))
+        for s in range(nsim):
+            i, p = divmod(s, len(patterns))
+            lights = world.lights(p)
+            goal = lights[int(np.argmax(np.where(lights[:, 3] > 0, lights[:, 3], -np.inf))), :2]
+            eyes = []
+            for q in [world.initial_qpos(p)] + [st[s] for st in states[1:]]:
+                d.qpos[:] = q
+                mujoco.mj_forward(world.model, d)
+                eyes.append(d.site_xpos[sites, :2].copy())
+            v = 0.0
+            for t0 in range(0, steps, win):
+                t1 = min(t0 + win, steps)
+                u = goal - eyes[t0]
+                u /= np.linalg.norm(u, axis=-1, keepdims=True)
+                v += ((eyes[t1] - eyes[t0]) * u).sum() / dt
+            expect[i, p] = max(0.0, v)
+        assert res["destination"].V[..., 0] == pytest.approx(expect, rel=1e-9, abs=1e-9)
+        assert not np.allclose(res["destination"].V, res["optical"].V)
+    _, toml = _tiny_run_replays_exactly(tmp_path, {"steps": 90, "propulsion_window": 0.5,
+                                                   "propulsion_axis": "destination"}, "obstacle-course")
+    assert 'propulsion_axis = "destination"' in toml
+
+
+def test_propulsion_axis_is_checked_and_old_runs_keep_the_optical_axis():
+    from animata import config
+    from animata.errors import UserError
+    with pytest.raises(UserError, match="propulsion_axis"):
+        config.build("quick", overrides={"episode": {"propulsion_axis": "light"}})
+    with pytest.raises(UserError, match="not supported by --engine warp"):
+        config.build("quick", overrides={"episode": {"propulsion_axis": "destination"}, "run": {"engine": "warp"}})
+    assert config.build("quick").episode.propulsion_axis == "optical"
+    assert config.LEGACY[("episode", "propulsion_axis")] == "optical"

@@ -200,10 +200,14 @@ def _com_distance_on_fresh_data(world):
     def com_distance(qpos, p):
         d.qpos[:] = qpos
         mujoco.mj_forward(world.model, d)
-        lights = world.lights(p)
-        goal = lights[int(np.argmax(np.where(lights[:, 3] > 0, lights[:, 3], -np.inf))), :2]
-        return float(np.hypot(*(d.subtree_com[root, :2] - goal)))
+        return float(np.hypot(*(d.subtree_com[root, :2] - _destination_xy(world, p))))
     return com_distance
+
+
+def _destination_xy(world, p):
+    """Pattern p's destination in the ground plane: its brightest positive light, found here on its own."""
+    lights = world.lights(p)
+    return lights[int(np.argmax(np.where(lights[:, 3] > 0, lights[:, 3], -np.inf))), :2]
 
 
 def test_arrival_weight_scales_each_pattern_by_the_way_its_centre_of_mass_closed(tmp_path):
@@ -338,8 +342,7 @@ def test_propulsion_toward_the_destination_in_an_episode_matches_the_live_sensor
         expect = np.zeros((3, len(patterns)))
         for s in range(nsim):
             i, p = divmod(s, len(patterns))
-            lights = world.lights(p)
-            goal = lights[int(np.argmax(np.where(lights[:, 3] > 0, lights[:, 3], -np.inf))), :2]
+            goal = _destination_xy(world, p)
             eyes = []
             for q in [world.initial_qpos(p)] + [st[s] for st in states[1:]]:
                 d.qpos[:] = q

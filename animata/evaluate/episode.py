@@ -265,12 +265,14 @@ class Simulator:
                 return e.ids
             return None
 
+        def eq11_axis(pos0, axis0, sims):
+            """What eq. (11) projects on: the optical axes, or the lines to the destination."""
+            return fitness_mod.toward(pos0, goal[sims], axis0) if to_goal else axis0
+
         def account(i: int, t: int, pending, failed) -> None:
             """Fitness terms of control period t that part i has just stepped."""
             p = parts[i]
             reading, pos0, axis0 = pending
-            if to_goal:  # eq. (11) along the line to the destination, not the optical axis
-                axis0 = fitness_mod.toward(pos0, goal[p.sims], axis0)
             if failed is not None:
                 unstable[failed] = True
             pos1 = self.site_xpos[p.sims][:, w.sensor_sites]
@@ -279,10 +281,10 @@ class Simulator:
             jump = ((pos1 - pos0) ** 2).sum(axis=-1).max(axis=(1, 2))
             unstable[p.sims] |= jump > speed_limit2
             if window <= 1:
-                V[p.sims] += fitness_mod.propulsive_velocity(pos0, pos1, axis0, dt, flat)  # eq. (11)
+                V[p.sims] += fitness_mod.propulsive_velocity(pos0, pos1, eq11_axis(pos0, axis0, p.sims), dt, flat)
             else:
                 if t % window == 0:  # a window opens: where the sensors are and face
-                    win_pos[p.sims], win_axis[p.sims] = pos0, axis0
+                    win_pos[p.sims], win_axis[p.sims] = pos0, eq11_axis(pos0, axis0, p.sims)
                 if (t + 1) % window == 0 or t + 1 == steps:  # it closes (the last one may be short)
                     V[p.sims] += fitness_mod.propulsive_velocity(win_pos[p.sims], pos1, win_axis[p.sims], dt, flat)
             L[p.sims] += fitness_mod.light_term(reading[..., 0])  # eq. (12)

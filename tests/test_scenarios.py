@@ -220,6 +220,23 @@ def test_obstacle_course_needs_sight_and_its_held_out_placements_are_new():
         assert min(np.linalg.norm(placement(held, pat) - t) for t in train) > 0.1
 
 
+def test_obstacle_course_defaults_to_the_fitness_that_met_its_bar_and_the_command_line_wins():
+    """The course's [config] sets V toward the destination over 5-s windows and the mean arrival
+    factor (docs/results.md, "Propulsion toward the destination"), under every preset; `--set`
+    still wins, and the paper's own obstacle world keeps eq. (11)-(13) as written."""
+    course = scenario_mod.load("obstacle-course").config
+    want = {"propulsion_window": 5.0, "propulsion_axis": "destination", "arrival_weight": 3.0,
+            "arrival_measure": "mean"}
+    for preset in config.PRESETS:
+        ep = config.build(preset, scenario_defaults=course).episode
+        assert {k: getattr(ep, k) for k in want} == want, preset
+    ep = config.build("quick", overrides={"episode": {"propulsion_axis": "optical", "arrival_weight": 0.0}},
+                      scenario_defaults=course).episode
+    assert (ep.propulsion_axis, ep.arrival_weight, ep.propulsion_window) == ("optical", 0.0, 5.0)
+    ep = config.build("quick", scenario_defaults=scenario_mod.load("obstacle").config).episode
+    assert (ep.propulsion_axis, ep.arrival_weight, ep.propulsion_window) == ("optical", 0.0, 0.0)
+
+
 def test_obstacle_course_near_is_the_course_with_a_destination_brighter_near_by():
     """examples/scenarios/obstacle-course-near(-heldout).toml: the same wall, starts and
     destinations as the course and its held-out file, but each destination is two half lights, one

@@ -289,3 +289,20 @@ def test_water_density_scales_the_buoyancy_and_is_validated(creature):
     with pytest.raises(UserError, match="water_density"):
         scenario_mod.parse({"name": "x", "world": {"water_surface": 1.0, "water_density": 50.0},
                             "patterns": [{"lights": []}]}, "t")
+
+
+def test_swarm_8_train_is_the_ring_of_eight_on_the_swarms_own_lights_only():
+    """examples/scenarios/swarm-8-train.toml trains as eight: swarm-8.toml's creatures on the
+    built-in swarm's lights, and none of the held-out lights (swarm-8's H1, swarm-heldout's)."""
+    ex = Path(__file__).resolve().parents[1] / "examples" / "scenarios"
+    train, eight = scenario_mod.load(str(ex / "swarm-8-train.toml")), scenario_mod.load(str(ex / "swarm-8.toml"))
+    swarm, held = scenario_mod.load("swarm"), scenario_mod.load(str(ex / "swarm-heldout.toml"))
+    ring = ("n_creatures", "spacing", "layout", "perceive_brightness", "perceive_radius", "gravity",
+            "floor_friction", "air_density", "obstacles", "terrain")
+    assert [getattr(train, k) for k in ring] == [getattr(eight, k) for k in ring] and train.n_creatures == 8
+
+    def lights(sc):
+        return [tuple(l.pos) for p in sc.patterns for l in p.lights]
+    assert lights(train) == lights(swarm)
+    unseen = set(lights(eight)) - set(lights(swarm))
+    assert unseen and set(lights(held)) and not (set(lights(train)) & (unseen | set(lights(held))))

@@ -17,6 +17,7 @@ from animata.world import scenario as scenario_mod
 from animata.world.builder import build_world
 
 NAMES = scenario_mod.builtin_names()
+EXAMPLES = Path(__file__).resolve().parents[1] / "examples" / "scenarios"
 STEPS = 30
 
 
@@ -197,8 +198,7 @@ def test_obstacle_course_needs_sight_and_its_held_out_placements_are_new():
     else (so one open-loop route cannot serve them all), the wall blocks the straight way in three,
     and the held-out file's placements are none of the training ones."""
     course = scenario_mod.load("obstacle-course")
-    held = scenario_mod.load(str(Path(__file__).resolve().parents[1] / "examples" / "scenarios"
-                                 / "obstacle-course-heldout.toml"))
+    held = scenario_mod.load(str(EXAMPLES / "obstacle-course-heldout.toml"))
     wall = course.obstacles[0]
     assert wall.brightness < 0 and held.obstacles[0].pos == wall.pos and held.obstacles[0].size == wall.size
 
@@ -242,10 +242,9 @@ def test_obstacle_course_near_is_the_course_with_a_destination_brighter_near_by(
     destinations as the course and its held-out file, but each destination is two half lights, one
     of them falling off beyond 0.5 m. Eq. (1) then reads 0.5 cos from afar and cos within 0.5 m."""
     from animata.sensors import light_strength
-    ex = Path(__file__).resolve().parents[1] / "examples" / "scenarios"
-    pairs = [(scenario_mod.load("obstacle-course"), scenario_mod.load(str(ex / "obstacle-course-near.toml"))),
-             (scenario_mod.load(str(ex / "obstacle-course-heldout.toml")),
-              scenario_mod.load(str(ex / "obstacle-course-near-heldout.toml")))]
+    pairs = [(scenario_mod.load("obstacle-course"), scenario_mod.load(str(EXAMPLES / "obstacle-course-near.toml"))),
+             (scenario_mod.load(str(EXAMPLES / "obstacle-course-heldout.toml")),
+              scenario_mod.load(str(EXAMPLES / "obstacle-course-near-heldout.toml")))]
     for base, near in pairs:
         assert [o.pos for o in near.obstacles] == [o.pos for o in base.obstacles]
         assert len(near.patterns) == len(base.patterns)
@@ -294,9 +293,8 @@ def test_water_density_scales_the_buoyancy_and_is_validated(creature):
 def test_swarm_8_train_is_the_ring_of_eight_on_the_swarms_own_lights_only():
     """examples/scenarios/swarm-8-train.toml trains as eight: swarm-8.toml's creatures on the
     built-in swarm's lights, and none of the held-out lights (swarm-8's H1, swarm-heldout's)."""
-    ex = Path(__file__).resolve().parents[1] / "examples" / "scenarios"
-    train, eight = scenario_mod.load(str(ex / "swarm-8-train.toml")), scenario_mod.load(str(ex / "swarm-8.toml"))
-    swarm, held = scenario_mod.load("swarm"), scenario_mod.load(str(ex / "swarm-heldout.toml"))
+    train, eight = scenario_mod.load(str(EXAMPLES / "swarm-8-train.toml")), scenario_mod.load(str(EXAMPLES / "swarm-8.toml"))
+    swarm, held = scenario_mod.load("swarm"), scenario_mod.load(str(EXAMPLES / "swarm-heldout.toml"))
     ring = ("n_creatures", "spacing", "layout", "perceive_brightness", "perceive_radius", "gravity",
             "floor_friction", "air_density", "obstacles", "terrain")
     assert [getattr(train, k) for k in ring] == [getattr(eight, k) for k in ring] and train.n_creatures == 8

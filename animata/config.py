@@ -28,6 +28,10 @@ class RunSection:
     engine: str = "local"  # local | ray | warp (MuJoCo Warp, the whole loop on one device)
     device: str = ""  # with engine = "warp": a Warp device, "cuda:0" or "cpu"; "" = a GPU if any, else the CPU
     creature: str = ""  # path to an MJCF creature; "" = built-in salamander
+    # A run directory (its best.json) or a genome .json whose genome starts the search: the GA's first
+    # population is that genome and mutants of it, CMA-ES's mean is it (animata.evolve.seeding).
+    # "" = the paper's random start.
+    init_from: str = ""
 
 
 @dataclass
@@ -375,7 +379,7 @@ LEGACY = {("ann", "light_gain"): 1.0, ("cpg", "posture"): 0.0, ("ann", "inputs")
           ("run", "device"): "", ("ann", "pressure_gain"): 1.0, ("cpg", "phase_modulation"): 0.0,
           ("episode", "propulsion_window"): 0.0, ("episode", "propulsion_plane"): "3d", ("cpg", "medium_synapses"): False,
           ("episode", "arrival_weight"): 0.0, ("episode", "arrival_measure"): "end",
-          ("episode", "propulsion_axis"): "optical"}
+          ("episode", "propulsion_axis"): "optical", ("run", "init_from"): ""}
 
 
 def from_dict(values: dict, source: str) -> Config:

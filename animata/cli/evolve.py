@@ -20,6 +20,8 @@ def add_parser(sub) -> None:
     p.add_argument("--seed", type=int)
     p.add_argument("--workers", type=int, help="physics threads (default: all cores)")
     p.add_argument("--creature", metavar="PATH", help="MJCF creature file (default: built-in salamander)")
+    p.add_argument("--init-from", metavar="RUN", help="start the search from a run's best genome (a run directory "
+                   "or a genome .json) instead of a random population; the same controller is needed")
     p.add_argument("--optimizer", choices=["ga", "cmaes"])
     p.add_argument("--engine", choices=["local", "ray", "warp"],
                    help="local: MuJoCo on all cores (default); ray: a Ray cluster; warp: MuJoCo Warp on one device "
@@ -65,6 +67,8 @@ def overrides_from(args) -> dict:
             o.setdefault(section, {})[name] = v
     if args.creature:
         o["run"]["creature"] = str(Path(args.creature).resolve())
+    if getattr(args, "init_from", None):
+        o["run"]["init_from"] = str(Path(args.init_from).resolve())
     for section, vals in parse_set(getattr(args, "set", [])).items():
         o.setdefault(section, {}).update(vals)
     return o

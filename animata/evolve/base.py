@@ -17,9 +17,11 @@ class Optimizer(Protocol):
     generation: int  # number of completed tell() calls
 
     @classmethod
-    def from_config(cls, cfg, n_genes: int, neuron_slices: np.ndarray) -> "Optimizer":
+    def from_config(cls, cfg, n_genes: int, neuron_slices: np.ndarray,
+                    init: np.ndarray | None = None) -> "Optimizer":
         """A new optimizer for a run of cfg (seed cfg.run.seed) over n_genes genes; neuron_slices:
-        the (start, stop) gene range of each output neuron's incoming synapses."""
+        the (start, stop) gene range of each output neuron's incoming synapses; init: a genome to
+        start the search from (run.init_from, animata.evolve.seeding), None for a random start."""
 
     @staticmethod
     def memory_bytes(n_genes: int, cfg) -> int:

@@ -82,10 +82,12 @@ class CMAES:
         self._es = self._new_es()
 
     @classmethod
-    def from_config(cls, cfg: Config, n_genes: int, neuron_slices: np.ndarray) -> "CMAES":
-        """The run's CMA-ES (the registry's constructor shape; the neuron slices are the GA's)."""
+    def from_config(cls, cfg: Config, n_genes: int, neuron_slices: np.ndarray,
+                    init: np.ndarray | None = None) -> "CMAES":
+        """The run's CMA-ES (the registry's constructor shape; the neuron slices are the GA's);
+        init: the mean to start from (run.init_from), else the centre of the bounds."""
         diag = {"auto": None, "true": True, "false": False}[cfg.cmaes.diagonal]
-        return cls(n_genes, cfg.ga.population, cfg.run.seed, sigma0=cfg.cmaes.sigma0, diagonal=diag)
+        return cls(n_genes, cfg.ga.population, cfg.run.seed, sigma0=cfg.cmaes.sigma0, diagonal=diag, x0=init)
 
     @staticmethod
     def memory_bytes(n_genes: int, cfg: Config) -> int:

@@ -82,20 +82,27 @@ def elites(fitness: np.ndarray, n: int) -> np.ndarray:
 class GA:
     name = "ga"
 
-    def __init__(self, n_genes: int, params: GASection, neuron_slices: np.ndarray, seed: int):
+    def __init__(self, n_genes: int, params: GASection, neuron_slices: np.ndarray, seed: int,
+                 init: np.ndarray | None = None):
         self.params = params
         self.slices = np.asarray(neuron_slices)
         self.rng = np.random.default_rng(seed)
         r = params.init_range
-        self.population = self.rng.uniform(-r, r, size=(params.population, n_genes))
+        if init is None:  # the paper: genes drawn uniformly
+            self.population = self.rng.uniform(-r, r, size=(params.population, n_genes))
+        else:  # started from a genome (run.init_from): it, unchanged, and mutants of it by the GA's own mutation
+            init = np.asarray(init, dtype=np.float64).reshape(1, n_genes)
+            mutants = apply_mutation(np.repeat(init, params.population - 1, axis=0), params, self.rng)
+            self.population = np.concatenate([init, mutants])
         self.generation = 0
         self._best_genome = self.population[0].copy()
         self._best_fitness = -np.inf
 
     @classmethod
-    def from_config(cls, cfg: Config, n_genes: int, neuron_slices: np.ndarray) -> "GA":
+    def from_config(cls, cfg: Config, n_genes: int, neuron_slices: np.ndarray,
+                    init: np.ndarray | None = None) -> "GA":
         """The run's GA (the registry's constructor shape)."""
-        return cls(n_genes, cfg.ga, neuron_slices, cfg.run.seed)
+        return cls(n_genes, cfg.ga, neuron_slices, cfg.run.seed, init)
 
     @staticmethod
     def memory_bytes(n_genes: int, cfg: Config) -> int:

@@ -6,6 +6,8 @@ resume checks and the memory estimate go through this table; none branches on a 
 """
 from __future__ import annotations
 
+import numpy as np
+
 from animata.config import Config
 from animata.control.controller import Layout
 from animata.errors import UserError
@@ -24,9 +26,10 @@ def optimizer_class(name: str):
         raise UserError(f"unknown optimizer {name!r} (known: {', '.join(OPTIMIZERS)})") from None
 
 
-def make(cfg: Config, layout: Layout):
-    """The optimizer cfg.run.optimizer over genomes of `layout`, seeded with cfg.run.seed."""
-    return optimizer_class(cfg.run.optimizer).from_config(cfg, layout.n_genes, layout.output_neuron_slices())
+def make(cfg: Config, layout: Layout, init: np.ndarray | None = None):
+    """The optimizer cfg.run.optimizer over genomes of `layout`, seeded with cfg.run.seed, its search
+    started from the genome `init` if given (run.init_from)."""
+    return optimizer_class(cfg.run.optimizer).from_config(cfg, layout.n_genes, layout.output_neuron_slices(), init)
 
 
 def state_name(state: dict) -> str:

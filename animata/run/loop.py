@@ -19,7 +19,7 @@ from animata.config import Config
 from animata.control.controller import layout_for
 from animata.errors import UserError
 from animata.evaluate.base import make_evaluator
-from animata.evolve import registry
+from animata.evolve import registry, seeding
 from animata.progress import GenerationProgress
 from animata.run import lock as rundir_lock
 from animata.run import resume as resume_mod
@@ -118,15 +118,18 @@ def evolve(cfg: Config, out: Path, resume: bool = False, force: bool = False, pr
     # the one world of this run: a resumed run's from its own copies of creature and scenario files
     world = run.world(cfg) if resume else load_world(cfg)
     estimate_memory(cfg, world)
+    seed = None  # the genome a new run starts from (run.init_from); a resumed one has its population
     if resume:
         resume_mod.restore_checked(cfg, state, meta, world, run)
+    elif cfg.run.init_from:
+        seed = seeding.read_seed(cfg.run.init_from, layout_for(world, cfg).n_genes)
     # Everything checked: take the directory's lock (held for the run's life), then check again
     # under it, since another process may have changed the directory in between.
     run.create()
     lock = rundir_lock.acquire(run.path)
     res = None
     try:
-        res = _evolve_locked(cfg, run, resume, force, progress, log, explicit, world, ray_address)
+        res = _evolve_locked(cfg, run, resume, force, progress, log, explicit, world, ray_address, seed)
         if keep_lock:
             res.lock = lock
         return res
@@ -146,7 +149,8 @@ def _best_record(cfg: Config, res, genomes: np.ndarray, g: int) -> dict:
 
 
 def _evolve_locked(cfg: Config, run: RunDir, resume: bool, force: bool, progress: bool, log,
-                   explicit: dict | None, world: World, ray_address: str | None) -> RunResult:
+                   explicit: dict | None, world: World, ray_address: str | None,
+                   seed: dict | None = None) -> RunResult:
     out = run.path
     run.check(resume, force)
     stored_generations = None
@@ -157,9 +161,13 @@ def _evolve_locked(cfg: Config, run: RunDir, resume: bool, force: bool, progress
         opt = resume_mod.restore_checked(cfg, state, meta, world, run)
         history, best = resume_mod.resume_records(meta, run, opt.generation)
     else:
-        opt = registry.make(cfg, layout_for(world, cfg))
+        opt = registry.make(cfg, layout_for(world, cfg), seeding.genome_of(seed))
         history, best = [], None
-        run.start(cfg, world, force)
+        run.start(cfg, world, force, seed)
+        if seed is not None:
+            log(f"starting from the genome in {seeding.source_file(seed['from'])}"
+                + (f" (generation {seed['generation']}, fitness {seed['fitness']:.6g})"
+                   if isinstance(seed.get("fitness"), (int, float)) and "generation" in seed else ""))
     n_ind = len(opt.ask())
     evaluator = make_evaluator(world, cfg, n_ind, ray_address)
     bar = GenerationProgress(cfg.run.generations, opt.generation, cfg.episode.steps / cfg.episode.control_hz,

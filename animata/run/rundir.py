@@ -6,6 +6,7 @@
     generation0.json   the best of generation 0 (the baseline analysis compares with)
     creature.xml       the creature the run used, if given as a file
     scenario.toml      the scenario the run used (a file's copy, or the built-in's text at the run's start)
+    init.json          the genome the search started from, with its source (only with run.init_from)
     checkpoint.json/.npz   everything needed to resume bit for bit (animata.storage)
     run.lock           held by the process writing the run (animata.run.lock)
     summary.json       the closing summary (animata.cli.summary)
@@ -38,6 +39,7 @@ BEST = "best.json"
 GENERATION0 = "generation0.json"
 CREATURE = "creature.xml"
 SCENARIO = "scenario.toml"
+INIT = "init.json"
 SUMMARY = "summary.json"
 LOCK = LOCK_NAME
 CHECKPOINT = CHECKPOINT_JSON
@@ -49,7 +51,7 @@ HISTORY_COLUMNS = ["generation", "best", "mean", "std", "best_so_far", "unstable
 # any of these in a directory means it holds a run (started or finished)
 RUN_MARKERS = (CONFIG, HISTORY, CHECKPOINT, BEST)
 # what a forced new run removes: the previous run's own files, nothing else
-_RUN_FILES = RUN_MARKERS + (CHECKPOINT_NPZ, NEXT_NPZ, CREATURE, SCENARIO, GENERATION0)
+_RUN_FILES = RUN_MARKERS + (CHECKPOINT_NPZ, NEXT_NPZ, CREATURE, SCENARIO, GENERATION0, INIT)
 
 
 def history_text(rows: list[dict]) -> str:
@@ -163,9 +165,10 @@ class RunDir:
         except OSError as e:
             raise UserError(f"output directory {self.path} cannot be created ({e.strerror})") from None
 
-    def start(self, cfg: Config, world: World, force: bool) -> None:
+    def start(self, cfg: Config, world: World, force: bool, seed: dict | None = None) -> None:
         """A new run: with force, remove the previous run's files (only those); then save the
-        config, the copy of a creature given as a file and the copy of the scenario (file or built-in)."""
+        config, the copy of a creature given as a file, the copy of the scenario (file or built-in)
+        and the genome the search starts from, if any (seed: animata.evolve.seeding.read_seed)."""
         self.create()
         if force:
             for m in _RUN_FILES:
@@ -173,6 +176,8 @@ class RunDir:
         if cfg.run.creature:
             atomic_write_text(self.path / CREATURE, world.creature.xml)
         atomic_write(self.path / SCENARIO, scenario_bytes(cfg.run.scenario))  # built-in or file
+        if seed is not None:
+            atomic_write_text(self.path / INIT, json.dumps(seed))
         atomic_write_text(self.config_file, cfg.to_toml())
 
     # -- after each generation ------------------------------------------------------------------

@@ -109,6 +109,11 @@ class EpisodeSection:
     # control period of the episode, so that arriving early and staying pays and walking on past
     # the destination loses what it had earned (docs/paper.md, "Staying counts").
     arrival_measure: str = "end"
+    # How the creatures of a swarm make one fitness (the paper is silent): "sum" = each creature's
+    # V L added up; "weakest" = n_creatures times the weakest creature's V L in each pattern, so that
+    # a controller scores only as well as its worst-placed creature does (docs/paper.md, "A swarm
+    # scores as its weakest member"). The same for one creature.
+    swarm_fitness: str = "sum"
 
 
 @dataclass
@@ -303,6 +308,11 @@ def validate(cfg: Config) -> Config:
     need(cfg.episode.propulsion_axis == "optical" or cfg.run.engine != "warp",
          "episode.propulsion_axis = \"destination\" is not supported by --engine warp yet (its fitness kernel "
          "projects eq. (11) on the optical axis)")
+    need(cfg.episode.swarm_fitness in ("sum", "weakest"),
+         f"episode.swarm_fitness must be \"sum\" or \"weakest\", got {cfg.episode.swarm_fitness!r}")
+    need(cfg.episode.swarm_fitness == "sum" or cfg.run.engine != "warp",
+         "episode.swarm_fitness = \"weakest\" is not supported by --engine warp yet (its fitness kernel sums "
+         "the creatures): use --engine local or ray")
     need(cfg.episode.arrival_weight == 0.0 or cfg.run.engine != "warp",
          "episode.arrival_weight is not supported by --engine warp yet (its fitness kernel computes eq. (13) "
          "only): use --engine local or ray")
@@ -379,7 +389,8 @@ LEGACY = {("ann", "light_gain"): 1.0, ("cpg", "posture"): 0.0, ("ann", "inputs")
           ("run", "device"): "", ("ann", "pressure_gain"): 1.0, ("cpg", "phase_modulation"): 0.0,
           ("episode", "propulsion_window"): 0.0, ("episode", "propulsion_plane"): "3d", ("cpg", "medium_synapses"): False,
           ("episode", "arrival_weight"): 0.0, ("episode", "arrival_measure"): "end",
-          ("episode", "propulsion_axis"): "optical", ("run", "init_from"): ""}
+          ("episode", "propulsion_axis"): "optical", ("run", "init_from"): "",
+          ("episode", "swarm_fitness"): "sum"}
 
 
 def from_dict(values: dict, source: str) -> Config:

@@ -59,8 +59,23 @@ def products(V: np.ndarray, L: np.ndarray, scale: np.ndarray | None = None) -> n
     return V * L if scale is None else V * L * scale
 
 
-def fitness(V: np.ndarray, L: np.ndarray, scale: np.ndarray | None = None) -> np.ndarray:
+SWARM_READINGS = ("sum", "weakest")
+
+
+def pattern_fitness(V: np.ndarray, L: np.ndarray, scale: np.ndarray | None = None,
+                    swarm: str = "sum") -> np.ndarray:
+    """Each pattern's share of the fitness, (n_individuals, n_patterns): its creatures' products
+    summed (swarm = "sum"), or n_creatures times the weakest creature's (swarm = "weakest",
+    episode.swarm_fitness: a swarm scores as well as its worst member does, on the scale of the sum)."""
+    p = products(V, L, scale)
+    return p.sum(axis=2) if swarm == "sum" else p.shape[2] * p.min(axis=2)
+
+
+def fitness(V: np.ndarray, L: np.ndarray, scale: np.ndarray | None = None, swarm: str = "sum") -> np.ndarray:
     """Eq. (13): f = sum_p V_p L_p. V, L: (n_individuals, n_patterns, n_creatures); creatures of a
-    swarm each contribute their own product (they share the controller). scale: the arrival
-    factor of the same shape (None: the paper's eq. (13) exactly)."""
-    return products(V, L, scale).sum(axis=(1, 2))
+    swarm each contribute their own product (they share the controller), or with swarm = "weakest"
+    n_creatures times the weakest one's. scale: the arrival factor of the same shape (None: the
+    paper's eq. (13) exactly)."""
+    if swarm == "sum":  # one reduction over patterns and creatures, as always (bit for bit)
+        return products(V, L, scale).sum(axis=(1, 2))
+    return pattern_fitness(V, L, scale, swarm).sum(axis=1)

@@ -371,3 +371,36 @@ def test_propulsion_axis_is_checked_and_old_runs_keep_the_optical_axis():
         config.build("quick", overrides={"episode": {"propulsion_axis": "destination"}, "run": {"engine": "warp"}})
     assert config.build("quick").episode.propulsion_axis == "optical"
     assert config.LEGACY[("episode", "propulsion_axis")] == "optical"
+
+
+def test_a_swarm_scored_by_its_weakest_member_is_n_times_its_worst_creatures_product(tmp_path):
+    """episode.swarm_fitness = "weakest": V and L are untouched, each pattern scores n_creatures
+    times its worst creature's V L, never more than the sum, and as much as the sum when every
+    creature does alike; "sum" is eq. (13) bit for bit; a run with it replays exactly."""
+    from animata import config
+    from animata.errors import UserError
+    from animata.evaluate.bench import bench_setup
+    from animata.evaluate.episode import Simulator
+    res = {}
+    for reading in ("sum", "weakest"):
+        cfg, world, patterns, genomes, nsim = bench_setup("swarm", 3, 120, 5,
+                                                          {"episode": {"physics": "fast", "swarm_fitness": reading}})
+        res[reading] = Simulator(world, cfg, nsim, nthread=1).run(genomes, patterns, 120)
+    s, w = res["sum"], res["weakest"]
+    assert np.array_equal(s.V, w.V) and np.array_equal(s.L, w.L)
+    vl = s.V * s.L  # (individuals, patterns, 4 creatures)
+    assert vl.shape[2] == 4 and not np.allclose(vl.min(axis=2), vl.max(axis=2))  # the creatures differ
+    assert np.array_equal(s.fitness, vl.sum(axis=(1, 2)))
+    assert w.fitness == pytest.approx((4 * vl.min(axis=2)).sum(axis=1), rel=1e-12)
+    assert np.all(w.fitness < s.fitness)
+    same = np.repeat(vl[..., :1], 4, axis=2)  # four alike: the two readings agree
+    assert fitness.fitness(same, np.ones_like(same), swarm="weakest") == pytest.approx(
+        fitness.fitness(same, np.ones_like(same)), rel=1e-12)
+    best, toml = _tiny_run_replays_exactly(tmp_path, {"steps": 60, "swarm_fitness": "weakest"}, "swarm")
+    assert 'swarm_fitness = "weakest"' in toml
+    assert best["fitness"] == pytest.approx(sum(best["pattern_fitness"]), rel=1e-12)
+    with pytest.raises(UserError, match="swarm_fitness"):
+        config.build("quick", overrides={"episode": {"swarm_fitness": "min"}})
+    with pytest.raises(UserError, match="not supported by --engine warp"):
+        config.build("quick", overrides={"episode": {"swarm_fitness": "weakest"}, "run": {"engine": "warp"}})
+    assert config.build("quick").episode.swarm_fitness == "sum" == config.LEGACY[("episode", "swarm_fitness")]

@@ -254,6 +254,21 @@ def apply(cfg: Config, values: dict, source: str = "config") -> Config:
 MAX_COUNT = 10**9  # generations, control steps: beyond any run, below every integer limit
 
 
+# The episode's named readings: key -> the values it takes (the first is the paper's, the default).
+_EPISODE_CHOICES = {"propulsion_plane": ("3d", "horizontal"), "arrival_measure": ("end", "mean"),
+                    "propulsion_axis": ("optical", "destination"), "swarm_fitness": ("sum", "weakest")}
+# What the Warp engine's fitness kernel computes: (key, the one value it supports, what it does).
+_WARP_FITNESS = (("propulsion_plane", "3d", "measures eq. (11) in 3-D"),
+                 ("propulsion_window", 0.0, "sums eq. (11) per control period"),
+                 ("propulsion_axis", "optical", "projects eq. (11) on the optical axis"),
+                 ("swarm_fitness", "sum", "sums the creatures"),
+                 ("arrival_weight", 0.0, "computes eq. (13) only"))
+
+
+def _quoted(value) -> str:
+    return f'"{value}"' if isinstance(value, str) else f"{value:g}"
+
+
 def validate(cfg: Config) -> Config:
     """Refuse values outside their meaningful range, with the key in the message."""
     def need(cond: bool, msg: str) -> None:
@@ -291,31 +306,16 @@ def validate(cfg: Config) -> Config:
     need(cfg.episode.max_speed > 0, f"episode.max_speed must be > 0, got {cfg.episode.max_speed}")
     need(0.0 <= cfg.episode.propulsion_window <= 3600.0,
          f"episode.propulsion_window must be in [0, 3600] seconds, got {cfg.episode.propulsion_window}")
-    need(cfg.episode.propulsion_plane in ("3d", "horizontal"),
-         f"episode.propulsion_plane must be \"3d\" or \"horizontal\", got {cfg.episode.propulsion_plane!r}")
-    need(cfg.episode.propulsion_plane == "3d" or cfg.run.engine != "warp",
-         "episode.propulsion_plane = \"horizontal\" is not supported by --engine warp yet (its fitness kernel "
-         "measures eq. (11) in 3-D); use the C engine")
-    need(cfg.episode.propulsion_window == 0.0 or cfg.run.engine != "warp",
-         "episode.propulsion_window is not supported by --engine warp yet (its fitness kernel sums eq. (11) "
-         "per control period): use --engine local or ray")
     need(0.0 <= cfg.episode.arrival_weight <= 100.0,
          f"episode.arrival_weight must be in [0, 100], got {cfg.episode.arrival_weight}")
-    need(cfg.episode.arrival_measure in ("end", "mean"),
-         f"episode.arrival_measure must be \"end\" or \"mean\", got {cfg.episode.arrival_measure!r}")
-    need(cfg.episode.propulsion_axis in ("optical", "destination"),
-         f"episode.propulsion_axis must be \"optical\" or \"destination\", got {cfg.episode.propulsion_axis!r}")
-    need(cfg.episode.propulsion_axis == "optical" or cfg.run.engine != "warp",
-         "episode.propulsion_axis = \"destination\" is not supported by --engine warp yet (its fitness kernel "
-         "projects eq. (11) on the optical axis)")
-    need(cfg.episode.swarm_fitness in ("sum", "weakest"),
-         f"episode.swarm_fitness must be \"sum\" or \"weakest\", got {cfg.episode.swarm_fitness!r}")
-    need(cfg.episode.swarm_fitness == "sum" or cfg.run.engine != "warp",
-         "episode.swarm_fitness = \"weakest\" is not supported by --engine warp yet (its fitness kernel sums "
-         "the creatures): use --engine local or ray")
-    need(cfg.episode.arrival_weight == 0.0 or cfg.run.engine != "warp",
-         "episode.arrival_weight is not supported by --engine warp yet (its fitness kernel computes eq. (13) "
-         "only): use --engine local or ray")
+    for key, choices in _EPISODE_CHOICES.items():
+        value = getattr(cfg.episode, key)
+        need(value in choices, f"episode.{key} must be {' or '.join(map(_quoted, choices))}, got {value!r}")
+    if cfg.run.engine == "warp":  # the first key its fitness kernel cannot compute, in one line
+        for key, literal, kernel in _WARP_FITNESS:
+            value = getattr(cfg.episode, key)
+            need(value == literal, f"episode.{key} = {_quoted(value)} is not supported by --engine warp yet "
+                                   f"(its fitness kernel {kernel}): use --engine local or ray")
     need(cfg.episode.physics in PHYSICS_SETTINGS,
          f"episode.physics must be one of {', '.join(PHYSICS_SETTINGS)}, got {cfg.episode.physics!r}")
     need(cfg.episode.substeps >= 0, f"episode.substeps must be >= 0, got {cfg.episode.substeps}")

@@ -59,9 +59,6 @@ def products(V: np.ndarray, L: np.ndarray, scale: np.ndarray | None = None) -> n
     return V * L if scale is None else V * L * scale
 
 
-SWARM_READINGS = ("sum", "weakest")
-
-
 def pattern_fitness(V: np.ndarray, L: np.ndarray, scale: np.ndarray | None = None,
                     swarm: str = "sum") -> np.ndarray:
     """Each pattern's share of the fitness, (n_individuals, n_patterns): its creatures' products

@@ -103,6 +103,20 @@ def test_ray_engine_gives_the_local_history_bit_for_bit(cluster, tmp_path, monke
     assert not ray.is_initialized()  # the evaluator disconnected at the end
 
 
+def test_a_swarm_scored_by_its_weakest_creature_gives_the_local_best_bit_for_bit(cluster, tmp_path, monkeypatch):
+    """episode.swarm_fitness = "weakest" through Ray: the same fitness and per-pattern shares as locally."""
+    monkeypatch.setenv("ANIMATA_RAY_CPUS_PER_ACTOR", "1")
+    over = {"run": {"generations": 1, "seed": 11, "scenario": "swarm"}, "ga": {"population": 4},
+            "episode": {"steps": 30, "swarm_fitness": "weakest"}}
+    evolve(config.build("quick", overrides=over), tmp_path / "local", progress=False)
+    over["run"]["engine"] = "ray"
+    evolve(config.build("quick", overrides=over), tmp_path / "ray", progress=False, ray_address=cluster)
+    b_local, b_ray = (json.loads((tmp_path / x / "best.json").read_text()) for x in ("local", "ray"))
+    assert b_local["genome"] == b_ray["genome"] and b_local["fitness"] == b_ray["fitness"]
+    assert b_ray["pattern_fitness"] == b_local["pattern_fitness"]
+    assert sum(b_ray["pattern_fitness"]) == pytest.approx(b_ray["fitness"], rel=1e-12)
+
+
 class _KillFirstActor(RayEvaluator):
     """Kills actor 0 once, right after the first generation's slices were submitted."""
 

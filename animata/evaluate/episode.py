@@ -105,17 +105,16 @@ class EpisodeResult:
     unstable: np.ndarray  # (n_individuals,) bool: diverged in any pattern
     # (n_individuals, n_patterns, n_creatures) 1 + w a of episode.arrival_weight; None = eq. (13) exactly
     scale: np.ndarray | None = None
-    swarm: str = "sum"  # how a swarm's creatures make one fitness (episode.swarm_fitness)
 
     @property
     def products(self) -> np.ndarray:
         """Each pattern's (and creature's) V L, times the arrival factor."""
         return fitness_mod.products(self.V, self.L, self.scale)
 
-    @property
-    def pattern_fitness(self) -> np.ndarray:
-        """(n_individuals, n_patterns): each pattern's share of the fitness."""
-        return fitness_mod.pattern_fitness(self.V, self.L, self.scale, self.swarm)
+    def pattern_fitness(self, swarm: str) -> np.ndarray:
+        """(n_individuals, n_patterns): each pattern's share of the fitness under the reading
+        episode.swarm_fitness = swarm (the config the fitness was computed with)."""
+        return fitness_mod.pattern_fitness(self.V, self.L, self.scale, swarm)
 
 
 class Simulator:
@@ -338,11 +337,10 @@ class Simulator:
             else:
                 a = fitness_mod.arrival(d_start, self.destination_distance(goal))
             scale = (1.0 + arrival_w * a).reshape(n_ind, n_pat, n_cre)
-        swarm = self.cfg.episode.swarm_fitness
-        fitness = fitness_mod.fitness(V, L, scale, swarm)  # eq. (13)
+        fitness = fitness_mod.fitness(V, L, scale, self.cfg.episode.swarm_fitness)  # eq. (13)
         bad = unstable.reshape(n_ind, n_pat).any(axis=1)
         fitness = np.where(bad | ~np.isfinite(fitness), -np.inf, fitness)
-        return EpisodeResult(fitness=fitness, V=V, L=L, unstable=bad, scale=scale, swarm=swarm)
+        return EpisodeResult(fitness=fitness, V=V, L=L, unstable=bad, scale=scale)
 
     def destination_distance(self, goal: np.ndarray, sims: slice = slice(None)) -> np.ndarray:
         """(nsim, ncre) horizontal distance from each creature's centre of mass to its simulation's

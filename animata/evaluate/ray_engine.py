@@ -215,7 +215,7 @@ class RayEvaluator:
                     refs[i] = self.actors[i].evaluate.remote(genomes[s])
         fit, V, L, bad = (np.concatenate([p[k] for p in parts]) for k in range(4))
         scale = None if parts[0][4] is None else np.concatenate([p[4] for p in parts])
-        return EpisodeResult(fitness=fit, V=V, L=L, unstable=bad, scale=scale, swarm=self.cfg.episode.swarm_fitness)
+        return EpisodeResult(fitness=fit, V=V, L=L, unstable=bad, scale=scale)
 
     def _report(self, refs: list, progress) -> None:
         """Call progress as slices finish (a failed slice counts as finished; it is retried below)."""

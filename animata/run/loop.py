@@ -142,7 +142,7 @@ def _best_record(cfg: Config, res, genomes: np.ndarray, g: int) -> dict:
     """best.json's record of the generation's best individual."""
     i = int(np.argmax(res.fitness))
     return {"fitness": float(res.fitness[i]), "generation": g,
-            "pattern_fitness": res.pattern_fitness[i].tolist(),
+            "pattern_fitness": res.pattern_fitness(cfg.episode.swarm_fitness)[i].tolist(),
             "V": res.V[i].tolist(), "L": res.L[i].tolist(),
             "genome": genomes[i].tolist(), "n_genes": genomes.shape[1],
             "scenario": cfg.run.scenario, "optimizer": cfg.run.optimizer}

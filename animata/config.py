@@ -114,6 +114,14 @@ class EpisodeSection:
     # a controller scores only as well as its worst-placed creature does (docs/paper.md, "A swarm
     # scores as its weakest member"). The same for one creature.
     swarm_fitness: str = "sum"
+    # Not in the paper: each creature's V L (times the arrival factor) loses crowding_weight x q of
+    # its magnitude, q = the share of control periods in which the centre of mass of one of its
+    # bodies lies within crowding_distance body lengths of one of another creature's.
+    # The others are seen as negative lights (eq. 1), but the sum of V L pays as much for a pile at
+    # the destination as for a ring around it; this makes touching the others cost (docs/paper.md,
+    # "Crowding costs"). 0 = off; one creature is never crowded.
+    crowding_weight: float = 0.0
+    crowding_distance: float = 0.2
 
 
 @dataclass
@@ -262,7 +270,8 @@ _WARP_FITNESS = (("propulsion_plane", "3d", "measures eq. (11) in 3-D"),
                  ("propulsion_window", 0.0, "sums eq. (11) per control period"),
                  ("propulsion_axis", "optical", "projects eq. (11) on the optical axis"),
                  ("swarm_fitness", "sum", "sums the creatures"),
-                 ("arrival_weight", 0.0, "computes eq. (13) only"))
+                 ("arrival_weight", 0.0, "computes eq. (13) only"),
+                 ("crowding_weight", 0.0, "has no crowding cost"))
 
 
 def _quoted(value) -> str:
@@ -308,6 +317,10 @@ def validate(cfg: Config) -> Config:
          f"episode.propulsion_window must be in [0, 3600] seconds, got {cfg.episode.propulsion_window}")
     need(0.0 <= cfg.episode.arrival_weight <= 100.0,
          f"episode.arrival_weight must be in [0, 100], got {cfg.episode.arrival_weight}")
+    need(0.0 <= cfg.episode.crowding_weight <= 100.0,
+         f"episode.crowding_weight must be in [0, 100], got {cfg.episode.crowding_weight}")
+    need(0.0 < cfg.episode.crowding_distance <= 10.0,
+         f"episode.crowding_distance must be in (0, 10] body lengths, got {cfg.episode.crowding_distance}")
     for key, choices in _EPISODE_CHOICES.items():
         value = getattr(cfg.episode, key)
         need(value in choices, f"episode.{key} must be {' or '.join(map(_quoted, choices))}, got {value!r}")
@@ -390,7 +403,8 @@ LEGACY = {("ann", "light_gain"): 1.0, ("cpg", "posture"): 0.0, ("ann", "inputs")
           ("episode", "propulsion_window"): 0.0, ("episode", "propulsion_plane"): "3d", ("cpg", "medium_synapses"): False,
           ("episode", "arrival_weight"): 0.0, ("episode", "arrival_measure"): "end",
           ("episode", "propulsion_axis"): "optical", ("run", "init_from"): "",
-          ("episode", "swarm_fitness"): "sum"}
+          ("episode", "swarm_fitness"): "sum", ("episode", "crowding_weight"): 0.0,
+          ("episode", "crowding_distance"): 0.2}
 
 
 def from_dict(values: dict, source: str) -> Config:

@@ -54,6 +54,31 @@ def arrival(d_start: np.ndarray, d_end: np.ndarray) -> np.ndarray:
     return np.where(ok, np.clip(1.0 - d_end / np.where(ok, d_start, 1.0), 0.0, 1.0), 0.0)
 
 
+def crowded(points: np.ndarray, distance: float) -> np.ndarray:
+    """(n, ncre) bool: creature k has a body centre of mass within `distance` (metres) of one of
+    another creature's (episode.crowding_weight). points: (n, ncre, nb, 3) body centres of mass.
+
+    All pairs at once as |a|^2 + |b|^2 - 2 a.b (one batched matrix product): for eight
+    salamanders that is 136 x 136 distances a simulation."""
+    n, c, b, _ = points.shape
+    if c < 2:
+        return np.zeros((n, c), dtype=bool)
+    flat = points.reshape(n, c * b, 3)
+    sq = np.einsum("nid,nid->ni", flat, flat)
+    d2 = sq[:, :, None] + sq[:, None, :] - 2.0 * np.matmul(flat, flat.transpose(0, 2, 1))
+    near = (d2 < distance * distance).reshape(n, c, b, c, b).any(axis=(2, 4))  # (n, c, c)
+    near[:, np.arange(c), np.arange(c)] = False  # a creature's own bodies do not crowd it
+    return near.any(axis=2)
+
+
+def crowding_factor(share: np.ndarray, weight: float, product: np.ndarray) -> np.ndarray:
+    """What a creature crowded a share q of the episode multiplies its V L by: 1 - weight q where
+    V L >= 0 and 1 + weight q where it is negative, so that crowding always costs weight q |V L|
+    (a plain 1 - weight q would make a negative V L less negative, paying for crowding)."""
+    wq = weight * np.asarray(share, float)
+    return np.where(np.asarray(product) >= 0, 1.0 - wq, 1.0 + wq)
+
+
 def products(V: np.ndarray, L: np.ndarray, scale: np.ndarray | None = None) -> np.ndarray:
     """V_p L_p per (individual, pattern, creature), times the arrival factor 1 + w a where given."""
     return V * L if scale is None else V * L * scale

@@ -103,12 +103,13 @@ class EpisodeResult:
     V: np.ndarray  # (n_individuals, n_patterns, n_creatures) eq. (11)
     L: np.ndarray  # (n_individuals, n_patterns, n_creatures) eq. (12)
     unstable: np.ndarray  # (n_individuals,) bool: diverged in any pattern
-    # (n_individuals, n_patterns, n_creatures) 1 + w a of episode.arrival_weight; None = eq. (13) exactly
+    # (n_individuals, n_patterns, n_creatures) what each V L is multiplied by: 1 + w a of
+    # episode.arrival_weight, times the crowding factor of episode.crowding_weight; None = eq. (13) exactly
     scale: np.ndarray | None = None
 
     @property
     def products(self) -> np.ndarray:
-        """Each pattern's (and creature's) V L, times the arrival factor."""
+        """Each pattern's (and creature's) V L, times the arrival and crowding factors."""
         return fitness_mod.products(self.V, self.L, self.scale)
 
     def pattern_fitness(self, swarm: str) -> np.ndarray:
@@ -135,6 +136,7 @@ class Simulator:
         self.qpos, self.qvel, self.ctrl = b.bind("qpos"), b.bind("qvel"), b.bind("ctrl")
         self.site_xpos, self.site_xmat = b.bind("site_xpos"), b.bind("site_xmat")
         self.xpos = b.bind("xpos")
+        self.xipos = b.bind("xipos")  # body centres of mass: fluids, crowding
         # a creature's centre of mass is its root body's subtree centre of mass
         self.subtree_com = b.bind("subtree_com")
         # Fluids: our own water (with a surface) or our own air drag, both through xfrc_applied.
@@ -143,7 +145,6 @@ class Simulator:
             self.xfrc = b.bind("xfrc_applied")
             self.geom_xpos, self.geom_xmat = b.bind("geom_xpos"), b.bind("geom_xmat")
             self.cvel = b.bind("cvel")
-            self.xipos = b.bind("xipos")
         self.rows = nsim * world.n_creatures
         n = world.n_creatures
         self._other_roots = np.array([[world.root_body[j] for j in range(n) if j != k] for k in range(n)],
@@ -227,6 +228,10 @@ class Simulator:
             d_start = self.destination_distance(goal)
             if arrival_mean:  # sum over control periods of a, read after each period's physics
                 a_sum = np.zeros((self.nsim, n_cre))
+        crowd_w = self.cfg.episode.crowding_weight if n_cre > 1 else 0.0
+        if crowd_w > 0:  # control periods each creature ends near another (episode.crowding_weight)
+            crowd_n = np.zeros((self.nsim, n_cre))
+            crowd_d = self.cfg.episode.crowding_distance * w.creature.length_m
         # Weights per row: row r = (sim s = i * n_pat + p, creature k) uses individual i.
         row_ind = np.repeat(np.arange(n_ind), n_pat * n_cre)
         weights, self.motor = self.policy.controllers(genomes, row_ind)
@@ -293,6 +298,8 @@ class Simulator:
                 if (t + 1) % window == 0 or t + 1 == steps:  # it closes (the last one may be short)
                     V[p.sims] += fitness_mod.propulsive_velocity(win_pos[p.sims], pos1, win_axis[p.sims], dt, flat)
             L[p.sims] += fitness_mod.light_term(reading[..., 0])  # eq. (12)
+            if crowd_w > 0:
+                crowd_n[p.sims] += fitness_mod.crowded(self.xipos[p.sims][:, w.creature_bodies], crowd_d)
             if arrival_mean:
                 sl = p.sims
                 a_sum[sl] += fitness_mod.arrival(d_start[sl], self.destination_distance(goal[sl], sl))
@@ -337,6 +344,10 @@ class Simulator:
             else:
                 a = fitness_mod.arrival(d_start, self.destination_distance(goal))
             scale = (1.0 + arrival_w * a).reshape(n_ind, n_pat, n_cre)
+        if crowd_w > 0:
+            share = (crowd_n / max(steps, 1)).reshape(n_ind, n_pat, n_cre)
+            keep = fitness_mod.crowding_factor(share, crowd_w, V * L)
+            scale = keep if scale is None else scale * keep
         fitness = fitness_mod.fitness(V, L, scale, self.cfg.episode.swarm_fitness)  # eq. (13)
         bad = unstable.reshape(n_ind, n_pat).any(axis=1)
         fitness = np.where(bad | ~np.isfinite(fitness), -np.inf, fitness)

@@ -404,3 +404,81 @@ def test_a_swarm_scored_by_its_weakest_member_is_n_times_its_worst_creatures_pro
     with pytest.raises(UserError, match="not supported by --engine warp"):
         config.build("quick", overrides={"episode": {"swarm_fitness": "weakest"}, "run": {"engine": "warp"}})
     assert config.build("quick").episode.swarm_fitness == "sum" == config.LEGACY[("episode", "swarm_fitness")]
+
+
+def test_crowded_marks_a_creature_with_a_body_within_the_distance_of_another_creatures():
+    """Three creatures of two bodies each on the x axis: 0 at x = 0, 0.3; 1 at x = 0.45, 2; 2 at
+    x = 5, 5.1. At 0.2 m creatures 0 and 1 crowd each other (0.3 to 0.45 = 0.15 m) and 2 is alone;
+    its own bodies, 0.1 m apart, never crowd it. At 0.1 m nobody is crowded; a lone creature never is."""
+    pts = np.zeros((1, 3, 2, 3))
+    pts[0, :, :, 0] = [[0.0, 0.3], [0.45, 2.0], [5.0, 5.1]]
+    assert fitness.crowded(pts, 0.2).tolist() == [[True, True, False]]
+    assert fitness.crowded(pts, 0.1).tolist() == [[False, False, False]]
+    assert fitness.crowded(pts, 4.7).tolist() == [[True, True, True]]  # 2.0 to 5.0 = 3 m
+    assert fitness.crowded(pts[:, :1], 100.0).tolist() == [[False]]
+    moved = pts.copy()
+    moved[0, 1, 0] = [0.29, 0.1, 0.0]  # diagonal: sqrt(0.01^2 + 0.1^2) from creature 0's body
+    assert fitness.crowded(moved, 0.11).tolist() == [[True, True, False]]
+    assert fitness.crowded(moved, 0.1).tolist() == [[False, False, False]]
+
+
+def test_crowding_always_costs_weight_times_share_of_the_magnitude():
+    """1 - w q on a positive V L and 1 + w q on a negative one: never a gain from crowding."""
+    vl = np.array([2.0, -2.0, 0.0, 5.0])
+    q = np.array([0.5, 0.5, 0.5, 0.0])
+    k = fitness.crowding_factor(q, 3.0, vl)
+    assert (vl * k).tolist() == [2.0 - 3.0, -2.0 - 3.0, 0.0, 5.0]
+
+
+class _CrowdCounter:
+    """Counts, on the state the fitness reads after each control period's physics, which creatures
+    are crowded: record(t) for t >= 1 sees period t - 1's end, finish() the last one's."""
+
+    def __init__(self, distance_m):
+        self.d, self.n = distance_m, 0
+
+    def _add(self, sim):
+        c = fitness.crowded(sim.xipos[:, sim.world.creature_bodies], self.d)
+        self.n = self.n + c
+
+    def record(self, sim, t, reading, angle):
+        if t >= 1:
+            self._add(sim)
+
+    def finish(self, sim, steps):
+        self._add(sim)
+
+
+def test_crowding_weight_takes_its_share_from_each_creatures_product_and_leaves_the_motion(tmp_path):
+    """episode.crowding_weight w on the swarm: V and L are those of w = 0 bit for bit (the cost
+    never changes the motion), each creature's scale is crowding_factor of the share of control
+    periods it ended crowded (counted here independently), the creatures' shares differ, and the
+    fitness is never above w = 0's; a run with it replays exactly; bad values are refused."""
+    from animata import config
+    from animata.errors import UserError
+    from animata.evaluate.bench import bench_setup
+    from animata.evaluate.episode import Simulator
+    res, steps = {}, 120
+    for w in (0.0, 2.0):
+        cfg, world, patterns, genomes, nsim = bench_setup(
+            "swarm", 3, steps, 5, {"episode": {"physics": "fast", "crowding_weight": w, "crowding_distance": 2.65}})
+        # the ring's neighbours start 2.6 m apart (body to body): 2.65 BL is reached by some, not all
+        counter = _CrowdCounter(2.65 * world.creature.length_m)
+        res[w] = Simulator(world, cfg, nsim, nthread=1).run(genomes, patterns, steps, recorder=counter)
+    off, on = res[0.0], res[2.0]
+    assert off.scale is None
+    assert np.array_equal(off.V, on.V) and np.array_equal(off.L, on.L)
+    share = (counter.n / steps).reshape(on.V.shape)
+    assert share.max() < 1.0 and len(np.unique(share)) >= 3  # none always, some never, others in between
+    assert np.array_equal(on.scale, fitness.crowding_factor(share, 2.0, off.V * off.L))
+    assert np.all(on.fitness <= off.fitness) and np.any(on.fitness < off.fitness)
+    best, toml = _tiny_run_replays_exactly(tmp_path, {"steps": 60, "crowding_weight": 2.0,
+                                                      "crowding_distance": 2.65}, "swarm")
+    assert "crowding_weight = 2.0" in toml
+    for bad in ({"crowding_weight": -1.0}, {"crowding_weight": 101.0}, {"crowding_distance": 0.0},
+                {"crowding_distance": 11.0}):
+        with pytest.raises(UserError, match=next(iter(bad))):
+            config.build("quick", overrides={"episode": bad})
+    with pytest.raises(UserError, match="crowding_weight = 1 is not supported by --engine warp"):
+        config.build("quick", overrides={"episode": {"crowding_weight": 1.0}, "run": {"engine": "warp"}})
+    assert config.build("quick").episode.crowding_weight == 0.0 == config.LEGACY[("episode", "crowding_weight")]

@@ -37,12 +37,16 @@ def shore(run: Path, img: Path, steps: int, tag: str = "") -> None:
                            f"shore pattern {name} ({way}), {run.name}: lateral spine angles and the head's medium")
 
 
-def swarm(run: Path, img: Path, steps: int, tag: str = "") -> None:
+def swarm(run: Path, img: Path, steps: int, tag: str = "", zeroed: bool = False) -> None:
     for scenario, p, world in ((None, 0, "N4_A"), (str(SCENARIOS / "swarm-heldout.toml"), 0, "N4_H1"),
                                (str(SCENARIOS / "swarm-8.toml"), 0, "N8_A")):
         m, t, _ = replay_variant(run, p, scenario=scenario, steps=steps)
         mb, tb, _ = replay_variant(run, p, scenario=scenario, steps=steps, blind_to_others=True)
-        paths_figure([("seeing", m, t), ("blind to the others", mb, tb)], img / f"swarm{tag}_{world}.png",
+        paths = [("seeing", m, t), ("blind to the others", mb, tb)]
+        if zeroed:  # neither the light nor the others seen: what the ring's start does on its own
+            mz, tz, _ = replay_variant(run, p, scenario=scenario, steps=steps, zero_optical=True)
+            paths.append(("optical sensors zeroed", mz, tz))
+        paths_figure(paths, img / f"swarm{tag}_{world}.png",
                      f"swarm {world.replace('_', ', ')}: {run.name}, {steps / 60:.0f} s")
 
 
@@ -59,6 +63,7 @@ def main(argv=None) -> None:
     ap.add_argument("--swarm", type=Path, help="a swarm run")
     ap.add_argument("--swarm-steps", type=int, default=3000)
     ap.add_argument("--swarm-tag", default="", help="file names swarm<TAG>_N4_A.png ...")
+    ap.add_argument("--swarm-zeroed", action="store_true", help="also the path with the optical sensors zeroed")
     ap.add_argument("--img", type=Path, default=Path("docs/img"))
     a = ap.parse_args(argv)
     a.img.mkdir(parents=True, exist_ok=True)
@@ -67,7 +72,7 @@ def main(argv=None) -> None:
     if a.shore:
         shore(a.shore, a.img, a.shore_steps, a.shore_tag)
     if a.swarm:
-        swarm(a.swarm, a.img, a.swarm_steps, a.swarm_tag)
+        swarm(a.swarm, a.img, a.swarm_steps, a.swarm_tag, a.swarm_zeroed)
 
 
 if __name__ == "__main__":

@@ -80,7 +80,8 @@ def crowding_factor(share: np.ndarray, weight: float, product: np.ndarray) -> np
 
 
 def products(V: np.ndarray, L: np.ndarray, scale: np.ndarray | None = None) -> np.ndarray:
-    """V_p L_p per (individual, pattern, creature), times the arrival factor 1 + w a where given."""
+    """V_p L_p per (individual, pattern, creature), times the scale where given (the arrival
+    factor 1 + w a, the crowding factor, or both multiplied)."""
     return V * L if scale is None else V * L * scale
 
 

@@ -97,8 +97,8 @@ def pattern_fitness(V: np.ndarray, L: np.ndarray, scale: np.ndarray | None = Non
 def fitness(V: np.ndarray, L: np.ndarray, scale: np.ndarray | None = None, swarm: str = "sum") -> np.ndarray:
     """Eq. (13): f = sum_p V_p L_p. V, L: (n_individuals, n_patterns, n_creatures); creatures of a
     swarm each contribute their own product (they share the controller), or with swarm = "weakest"
-    n_creatures times the weakest one's. scale: the arrival factor of the same shape (None: the
-    paper's eq. (13) exactly)."""
+    n_creatures times the weakest one's. scale: the same shape, what each V L is multiplied by
+    (the arrival and crowding factors, see products; None: the paper's eq. (13) exactly)."""
     if swarm == "sum":  # one reduction over patterns and creatures, as always (bit for bit)
         return products(V, L, scale).sum(axis=(1, 2))
     return pattern_fitness(V, L, scale, swarm).sum(axis=1)

@@ -143,6 +143,12 @@ class ANNSection:
     # once, so with weights in [-1, 1] and T = 4 the medium moves an output by a few per cent only
     # (docs/paper.md, "The pressure input's path to the CPG").
     pressure_gain: float = 1.0
+    # Extension (false = off, as in the paper): each optical sensor also gives the ANN S_L-, eq. (1)
+    # over the negative lights alone (obstacles, the other creatures), clipped to [-1, 0]. Eq. (1)'s
+    # S_L sums the destination and the others into one number, so an eye cannot tell "the light is
+    # ahead" from "fewer others are ahead" (docs/paper.md, "A second optical channel"). The fitness
+    # still reads S_L.
+    negative_light_input: bool = False
 
 
 @dataclass
@@ -272,6 +278,8 @@ _WARP_FITNESS = (("propulsion_plane", "3d", "measures eq. (11) in 3-D"),
                  ("swarm_fitness", "sum", "sums the creatures"),
                  ("arrival_weight", 0.0, "computes eq. (13) only"),
                  ("crowding_weight", 0.0, "has no crowding cost"))
+# What the Warp engine's controller kernels compute: (section, key, the one value, what they do).
+_WARP_CONTROLLER = (("ann", "negative_light_input", False, "read one optical input per sensor"),)
 
 
 def _quoted(value) -> str:
@@ -329,6 +337,10 @@ def validate(cfg: Config) -> Config:
             value = getattr(cfg.episode, key)
             need(value == literal, f"episode.{key} = {_quoted(value)} is not supported by --engine warp yet "
                                    f"(its fitness kernel {kernel}): use --engine local or ray")
+        for sec, key, literal, kernel in _WARP_CONTROLLER:
+            value = getattr(getattr(cfg, sec), key)
+            need(value == literal, f"{sec}.{key} = {str(value).lower()} is not supported by --engine warp yet "
+                                   f"(its controller kernels {kernel}): use --engine local or ray")
     need(cfg.episode.physics in PHYSICS_SETTINGS,
          f"episode.physics must be one of {', '.join(PHYSICS_SETTINGS)}, got {cfg.episode.physics!r}")
     need(cfg.episode.substeps >= 0, f"episode.substeps must be >= 0, got {cfg.episode.substeps}")
@@ -404,7 +416,7 @@ LEGACY = {("ann", "light_gain"): 1.0, ("cpg", "posture"): 0.0, ("ann", "inputs")
           ("episode", "arrival_weight"): 0.0, ("episode", "arrival_measure"): "end",
           ("episode", "propulsion_axis"): "optical", ("run", "init_from"): "",
           ("episode", "swarm_fitness"): "sum", ("episode", "crowding_weight"): 0.0,
-          ("episode", "crowding_distance"): 0.2}
+          ("episode", "crowding_distance"): 0.2, ("ann", "negative_light_input"): False}
 
 
 def from_dict(values: dict, source: str) -> Config:

@@ -10,20 +10,34 @@ from __future__ import annotations
 import numpy as np
 
 
-def light_strength(site_pos: np.ndarray, site_axis: np.ndarray, lights: np.ndarray) -> np.ndarray:
-    """Eq. (1): S_L = Br cos(theta_L) for |theta_L| < 90 deg, else 0; summed over lights, clipped.
-
-    site_pos, site_axis: (..., 3); lights: (..., n_lights, 5) broadcastable against the sites.
-    Returns (...).
-    """
+def _per_light(site_pos: np.ndarray, site_axis: np.ndarray, lights: np.ndarray) -> np.ndarray:
+    """(..., n_lights): each light's term of eq. (1), Br cos(theta_L) (times the falloff), 0 behind."""
     d = lights[..., :3] - site_pos[..., None, :]
     r = np.sqrt(np.einsum("...k,...k->...", d, d))
     cos = np.einsum("...k,...k->...", d, site_axis[..., None, :]) / np.maximum(r, 1e-9)
     br = lights[..., 3]
     r0 = lights[..., 4]
     scale = np.where(r0 > 0, np.minimum(1.0, (r0 / np.maximum(r, 1e-9)) ** 2), 1.0)
-    s = np.where(cos > 0.0, br * scale * cos, 0.0)
-    return np.clip(s.sum(axis=-1), -1.0, 1.0)
+    return np.where(cos > 0.0, br * scale * cos, 0.0)
+
+
+def light_strength(site_pos: np.ndarray, site_axis: np.ndarray, lights: np.ndarray) -> np.ndarray:
+    """Eq. (1): S_L = Br cos(theta_L) for |theta_L| < 90 deg, else 0; summed over lights, clipped.
+
+    site_pos, site_axis: (..., 3); lights: (..., n_lights, 5) broadcastable against the sites.
+    Returns (...).
+    """
+    return np.clip(_per_light(site_pos, site_axis, lights).sum(axis=-1), -1.0, 1.0)
+
+
+def light_strengths(site_pos: np.ndarray, site_axis: np.ndarray, lights: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(S_L, S_L-): eq. (1) over all lights as light_strength gives it, and over the negative lights
+    alone (obstacles, other creatures), clipped to [-1, 0]. The second is the input of
+    ann.negative_light_input: with one summed number an eye cannot tell "the destination is
+    ahead" from "fewer others are ahead" (docs/paper.md, "A second optical channel")."""
+    s = _per_light(site_pos, site_axis, lights)
+    negative = np.where(lights[..., 3] < 0.0, s, 0.0)
+    return np.clip(s.sum(axis=-1), -1.0, 1.0), np.clip(negative.sum(axis=-1), -1.0, 0.0)
 
 
 def inclination(site_up: np.ndarray) -> np.ndarray:

@@ -2,8 +2,8 @@
 
 * ``scenario``: the same genome in another world (e.g. the ground-trained creature placed in the
   obstacle world). The creature and the controller layout must be the same.
-* ``zero_optical``: every optical sensor reads S_L = 0 (the creature is blind: it sees neither
-  the destination nor obstacles nor other creatures).
+* ``zero_optical``: every optical sensor reads S_L = 0 (and S_L- = 0: the creature is blind: it
+  sees neither the destination nor obstacles nor other creatures).
 * ``blind_to_others``: the other creatures of a swarm are not perceived (their negative lights
   have brightness 0); the destination and the obstacles still are.
 * ``zero_pressure``: the controller reads S_P = 0 (it cannot tell water from air); the recorded
@@ -29,6 +29,8 @@ class _ZeroOptical(Simulator):
         reading, pos, axis = super().sense(*args, **kwargs)
         reading = reading.copy()
         reading[..., 0] = 0.0
+        if reading.shape[-1] > 3:  # S_L- (ann.negative_light_input) is sight too
+            reading[..., 3] = 0.0
         return reading, pos, axis
 
 

@@ -22,10 +22,13 @@ layer: its row is (hidden outputs, then S_L of each sensor, then the bias). With
 offsets, that shifts the quadrature synapse to s_i + m (2 q_i - 1): the sensors can change each
 joint's phase, not only its amplitude, rate and posture. With `medium` (config
 `cpg.medium_synapses`) the phase synapses come twice, the land set (c, s) then the water set
-(c, s), and the medium the sensors read selects between them (animata/control/policy.py).
+(c, s), and the medium the sensors read selects between them (animata/control/policy.py). With
+`negative` (config `ann.negative_light_input`) each sensor also gives S_L- (eq. 1 over the negative
+lights alone), read after the joints' inputs.
 """
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -47,10 +50,11 @@ class Layout:
     skip: int = 0  # inputs that also reach the output layer directly (ann.light_skip: S_L of each sensor)
     modulation: bool = False  # one ANN output per DOF shifting the quadrature synapse (cpg.phase_modulation)
     medium: bool = False  # a second set of phase synapses, for the water (cpg.medium_synapses)
+    negative: bool = False  # one more input per sensor, S_L- (ann.negative_light_input), after the joints'
 
     @property
     def n_inputs(self) -> int:
-        return 3 * self.n_sensors + 2 * self.n_dof
+        return (3 + self.negative) * self.n_sensors + 2 * self.n_dof
 
     @property
     def n_outputs(self) -> int:
@@ -119,6 +123,17 @@ class Layout:
         genes[self.n_ann_genes:] = motor
         return genes
 
+    def with_negative_input(self, genome: np.ndarray) -> np.ndarray:
+        """A genome of this layout without S_L- (n_genes of negative=False) -> the same controller
+        with S_L- (negative=True): zero synapses from each S_L- input, so it acts exactly as before
+        until evolution gives them weight (run.init_from of a run made without the input)."""
+        narrow = dataclasses.replace(self, negative=False)
+        genome = np.asarray(genome, dtype=np.float64)
+        r, c = narrow.shapes[0]
+        first = genome[:r * c].reshape(r, c)
+        wide = np.concatenate([first[:, :-1], np.zeros((r, self.n_sensors)), first[:, -1:]], axis=1)
+        return np.concatenate([wide.ravel(), genome[r * c:]])
+
     def output_neuron_slices(self) -> np.ndarray:
         """(n_outputs, 2) gene index ranges [start, stop) of each output neuron's incoming synapses."""
         r, c = self.shapes[-1]
@@ -132,4 +147,4 @@ def layout_for(world: "World", cfg: "Config") -> Layout:
     skip = world.n_sensors if cfg.ann.light_skip and cfg.ann.hidden else 0
     return Layout(world.n_sensors, world.n_dof, cfg.ann.hidden, cfg.cpg.motor_synapses, cfg.cpg.posture > 0,
                   cfg.cpg.phase_synapses, skip, cfg.cpg.phase_modulation > 0,
-                  cfg.cpg.phase_synapses and cfg.cpg.medium_synapses)
+                  cfg.cpg.phase_synapses and cfg.cpg.medium_synapses, cfg.ann.negative_light_input)

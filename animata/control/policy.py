@@ -17,20 +17,28 @@ from animata.control.cpg import CPG, start_state
 from animata.world.builder import World
 
 
-def readings(pos: np.ndarray, mat: np.ndarray, lights: np.ndarray, water, pressure_threshold: float):
+def readings(pos: np.ndarray, mat: np.ndarray, lights: np.ndarray, water, pressure_threshold: float,
+             negative: bool = False):
     """(readings (..., nsens, 3) of S_L, S_I, S_P; the sensors' x axes) from the sensor sites' poses.
 
     pos (..., nsens, 3), mat (..., nsens, 9) row-major; lights (..., 1, n_lights, 5) as
     sensors.light_strength takes them; water: the scenario's animata.world.water.Water or None
-    (S_P = 0 out of water)."""
+    (S_P = 0 out of water). negative (ann.negative_light_input): a fourth reading, S_L- of the
+    negative lights alone (sensors.light_strengths); column 0 stays eq. (1)'s S_L, which the
+    fitness reads."""
     axis = mat[..., [0, 3, 6]]  # site x axis in world coordinates
     up = mat[..., [2, 5, 8]]
-    s_l = sensors.light_strength(pos, axis, lights)
+    if negative:
+        s_l, s_neg = sensors.light_strengths(pos, axis, lights)
+    else:
+        s_l = sensors.light_strength(pos, axis, lights)
     s_i = sensors.inclination(up)
     if water is not None:
         s_p = sensors.pressure_signal(water.pressure(pos), pressure_threshold)
     else:
         s_p = np.zeros_like(s_l)
+    if negative:
+        return np.stack([s_l, s_i, s_p, s_neg], axis=-1), axis
     return np.stack([s_l, s_i, s_p], axis=-1), axis
 
 
@@ -40,10 +48,12 @@ class Policy:
     def __init__(self, world: World, cfg: Config, rows: int):
         self.cfg = cfg
         self.layout = layout_for(world, cfg)
-        self.input_gain = np.array([cfg.ann.light_gain, 1.0, cfg.ann.pressure_gain])  # per reading: S_L, S_I, S_P
+        self.negative = cfg.ann.negative_light_input  # a fourth reading, S_L-, read after the joints
+        # per reading: S_L, S_I, S_P (and S_L-, at the light's gain)
+        self.input_gain = np.array([cfg.ann.light_gain, 1.0, cfg.ann.pressure_gain] + [cfg.ann.light_gain] * self.negative)
         # ann.inputs = centred: each input minus its upright-rest value (S_I = 1, cos(theta_A) = 1)
         self.centred = cfg.ann.inputs == "centred"
-        self.input_rest = np.array([0.0, 1.0, 0.0])
+        self.input_rest = np.array([0.0, 1.0, 0.0] + [0.0] * self.negative)
         c = cfg.cpg
         self.cpg = CPG(rows, world.n_dof, c.a, c.tr, c.ta, c.inhibitors, world.dt, c.dt_substeps, c.output_scale)
         self.x0 = start_state(world.n_dof)
@@ -76,7 +86,10 @@ class Policy:
         if self.centred:
             sensed = sensed - self.input_rest
             cos_a = cos_a - 1.0
-        inputs = np.concatenate([sensed.reshape(n, -1), cos_a, om], axis=1)
+        if self.negative:  # S_L- last, so a genome without it is this one with zero synapses there
+            inputs = np.concatenate([sensed[..., :3].reshape(n, -1), cos_a, om, sensed[..., 3].reshape(n, -1)], axis=1)
+        else:
+            inputs = np.concatenate([sensed.reshape(n, -1), cos_a, om], axis=1)
         skip = sensed[..., 0].reshape(n, -1) if self.layout.skip else None
         out = ann.forward(weights, inputs, self.cfg.ann.temperature, skip)
         self.last_outputs = out

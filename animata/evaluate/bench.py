@@ -211,7 +211,8 @@ def _naive_episode(task) -> tuple[float, float]:
     xfrc = np.zeros((1, m.nbody, 6))
     for _ in range(steps):
         pos = d.site_xpos[sites]
-        reading, axis = readings(pos, d.site_xmat[sites], lights, water, cfg.sensors.pressure_threshold)
+        reading, axis = readings(pos, d.site_xmat[sites], lights, water, cfg.sensors.pressure_threshold,
+                                 cfg.ann.negative_light_input)
         angle, omega = d.qpos[w.dof_qpos[0]], d.qvel[w.dof_qvel[0]]
         d.ctrl[act] = policy.act(weights, motor, reading[None], angle[None], omega[None])[0]
         if water is not None or air is not None:

@@ -178,15 +178,16 @@ class Simulator:
         return np.concatenate([lights, others], axis=2)
 
     def sense(self, static_lights: np.ndarray, part: Part | None = None):
-        """Sensor readings (n, ncre, nsens, 3) and the sensor poses used by the fitness.
+        """Sensor readings (n, ncre, nsens, 3 or 4) and the sensor poses used by the fitness.
 
         static_lights: (n, n_lights, 5) for the part's simulations."""
         w, p = self.world, self._part(part)
         pos = self.site_xpos[p.sims][:, w.sensor_sites]  # (n, ncre, nsens, 3)
         mat = self.site_xmat[p.sims][:, w.sensor_sites]  # (n, ncre, nsens, 9), row-major
         lights = self._lights(static_lights, p)[:, :, None]  # (n, ncre, 1, nl, 5)
-        reading, axis = readings(pos, mat, lights, self.water, self.cfg.sensors.pressure_threshold)
-        return reading, pos, axis  # reading (n, ncre, nsens, 3)
+        reading, axis = readings(pos, mat, lights, self.water, self.cfg.sensors.pressure_threshold,
+                                 self.cfg.ann.negative_light_input)
+        return reading, pos, axis  # reading (n, ncre, nsens, 3), or 4 with S_L- (ann.negative_light_input)
 
     def act(self, weights: list[np.ndarray], reading: np.ndarray, part: Part | None = None,
             motor: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:

@@ -122,7 +122,7 @@ def evolve(cfg: Config, out: Path, resume: bool = False, force: bool = False, pr
     if resume:
         resume_mod.restore_checked(cfg, state, meta, world, run)
     elif cfg.run.init_from:
-        seed = seeding.read_seed(cfg.run.init_from, layout_for(world, cfg).n_genes)
+        seed = seeding.read_seed(cfg.run.init_from, layout_for(world, cfg))
     # Everything checked: take the directory's lock (held for the run's life), then check again
     # under it, since another process may have changed the directory in between.
     run.create()
@@ -167,7 +167,8 @@ def _evolve_locked(cfg: Config, run: RunDir, resume: bool, force: bool, progress
         if seed is not None:
             log(f"starting from the genome in {seeding.source_file(seed['from'])}"
                 + (f" (generation {seed['generation']}, fitness {seed['fitness']:.6g})"
-                   if isinstance(seed.get("fitness"), (int, float)) and "generation" in seed else ""))
+                   if isinstance(seed.get("fitness"), (int, float)) and "generation" in seed else "")
+                + ("; its S_L- synapses start at 0" if "widened" in seed else ""))
     n_ind = len(opt.ask())
     evaluator = make_evaluator(world, cfg, n_ind, ray_address)
     bar = GenerationProgress(cfg.run.generations, opt.generation, cfg.episode.steps / cfg.episode.control_hz,

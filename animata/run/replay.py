@@ -44,7 +44,8 @@ class Recorder:
         f["ctrl"].append(d.ctrl.copy())
         f["cpg"].append(sim.cpg.y[: w.n_creatures].copy())
         f["angle"].append(d.qpos[w.dof_qpos].copy())
-        f["sensors"].append(reading[0].copy() if reading is not None else f["sensors"][-1])
+        # S_L, S_I, S_P: a trajectory keeps eq. (1)-(3)'s readings whatever inputs the controller has
+        f["sensors"].append(reading[0, ..., :3].copy() if reading is not None else f["sensors"][-1])
         feet = np.zeros((w.n_creatures, w.feet.shape[1]))
         obst = np.zeros(w.n_creatures)
         crea = np.zeros(w.n_creatures)

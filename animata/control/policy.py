@@ -28,8 +28,9 @@ def readings(pos: np.ndarray, mat: np.ndarray, lights: np.ndarray, water, pressu
     fitness reads."""
     axis = mat[..., [0, 3, 6]]  # site x axis in world coordinates
     up = mat[..., [2, 5, 8]]
+    s_neg = ()
     if negative:
-        s_l, s_neg = sensors.light_strengths(pos, axis, lights)
+        s_l, *s_neg = sensors.light_strengths(pos, axis, lights)
     else:
         s_l = sensors.light_strength(pos, axis, lights)
     s_i = sensors.inclination(up)
@@ -37,9 +38,7 @@ def readings(pos: np.ndarray, mat: np.ndarray, lights: np.ndarray, water, pressu
         s_p = sensors.pressure_signal(water.pressure(pos), pressure_threshold)
     else:
         s_p = np.zeros_like(s_l)
-    if negative:
-        return np.stack([s_l, s_i, s_p, s_neg], axis=-1), axis
-    return np.stack([s_l, s_i, s_p], axis=-1), axis
+    return np.stack([s_l, s_i, s_p, *s_neg], axis=-1), axis
 
 
 class Policy:
@@ -48,12 +47,12 @@ class Policy:
     def __init__(self, world: World, cfg: Config, rows: int):
         self.cfg = cfg
         self.layout = layout_for(world, cfg)
-        self.negative = cfg.ann.negative_light_input  # a fourth reading, S_L-, read after the joints
+        neg = self.layout.negative  # a fourth reading, S_L- (ann.negative_light_input), read after the joints
         # per reading: S_L, S_I, S_P (and S_L-, at the light's gain)
-        self.input_gain = np.array([cfg.ann.light_gain, 1.0, cfg.ann.pressure_gain] + [cfg.ann.light_gain] * self.negative)
+        self.input_gain = np.array([cfg.ann.light_gain, 1.0, cfg.ann.pressure_gain] + [cfg.ann.light_gain] * neg)
         # ann.inputs = centred: each input minus its upright-rest value (S_I = 1, cos(theta_A) = 1)
         self.centred = cfg.ann.inputs == "centred"
-        self.input_rest = np.array([0.0, 1.0, 0.0] + [0.0] * self.negative)
+        self.input_rest = np.array([0.0, 1.0, 0.0] + [0.0] * neg)
         c = cfg.cpg
         self.cpg = CPG(rows, world.n_dof, c.a, c.tr, c.ta, c.inhibitors, world.dt, c.dt_substeps, c.output_scale)
         self.x0 = start_state(world.n_dof)
@@ -86,7 +85,7 @@ class Policy:
         if self.centred:
             sensed = sensed - self.input_rest
             cos_a = cos_a - 1.0
-        if self.negative:  # S_L- last, so a genome without it is this one with zero synapses there
+        if self.layout.negative:  # S_L- last, so a genome without it is this one with zero synapses there
             inputs = np.concatenate([sensed[..., :3].reshape(n, -1), cos_a, om, sensed[..., 3].reshape(n, -1)], axis=1)
         else:
             inputs = np.concatenate([sensed.reshape(n, -1), cos_a, om], axis=1)

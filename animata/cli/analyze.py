@@ -26,6 +26,9 @@ def add_parser(sub) -> None:
     p.add_argument("--sensitivity", action="store_true",
                    help="are the eyes connected? light-bearing probes of the best genome and of random "
                         "genomes, and the best genome at start bearings it never trained on (seeing vs blind)")
+    p.add_argument("--by-sight", action="store_true",
+                   help="every pattern seeing, blind to the others and with the optical sensors zeroed, against "
+                        "the bars of docs/results.md: does the creature close in and keep apart (or arrive) by sight?")
     p.add_argument("--json", action="store_true", help="print JSON")
     p.add_argument("--no-progress", action="store_true", help="no progress line (with --all-patterns)")
     p.set_defaults(func=run)
@@ -138,6 +141,21 @@ def text_report(r: dict) -> str:
     return "\n".join(lines)
 
 
+def _by_sight(args) -> int:
+    from animata.analysis import by_sight
+    from animata.analysis.report import json_ready
+    from animata.errors import UserError
+    clash = [f for f, on in (("--zero-optical", args.zero_optical), ("--blind-to-others", args.blind_to_others),
+                             ("--zero-pressure", args.zero_pressure), ("--save", args.save),
+                             ("--pattern", args.pattern != 0)) if on]
+    if clash:
+        raise UserError(f"--by-sight replays every pattern in each variant itself; drop {', '.join(clash)}")
+    res = by_sight.check_run(args.run_dir, args.scenario, args.steps, args.genome,
+                             progress=not args.no_progress and not args.json)
+    print(json.dumps(json_ready(res), indent=2) if args.json else by_sight.text(res))
+    return 0
+
+
 def run(args) -> int:
     from animata.analysis.report import analyze_run, json_ready
     from animata.config import MAX_COUNT
@@ -150,6 +168,8 @@ def run(args) -> int:
     if args.sensitivity:
         from animata.cli.sensitivity import run_sensitivity
         return run_sensitivity(args)
+    if args.by_sight:
+        return _by_sight(args)
     if args.skip is not None and (not math.isfinite(args.skip) or args.skip < 0):
         raise UserError(f"--skip must be a finite number of seconds >= 0, got {args.skip}")
     run = RunDir(args.run_dir)

@@ -89,6 +89,8 @@ def test_by_sight_on_a_swarm_run_is_the_three_replays_and_the_rule(tiny_runs, ca
         assert row["mean_toward_bl"]["blind_to_others"] == b["swarm"]["mean_toward_bl"]
         assert row["mean_toward_bl"]["zero_optical"] == z["swarm"]["mean_toward_bl"]
         assert row["creatures_closer"] == sum(c["toward_bl"] > 0 for c in s["creatures"])
+        assert row["within_1bl_last_half"] == pytest.approx(
+            sum(c["within_1bl_last_half"] for c in s["creatures"]) / 4, rel=1e-12)
         e = row["contact_events"]
         assert row["passes"] == (row["creatures_closer"] == 4 and e["blind_to_others"] > 0
                                  and e["blind_to_others"] >= 5 * e["seeing"])

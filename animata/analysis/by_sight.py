@@ -45,6 +45,8 @@ def swarm_pattern(see: dict, blind: dict, zeroed: dict) -> dict:
                                "zero_optical": z["mean_toward_bl"]},
             "final_bl": {"seeing": _final_bl(see), "blind_to_others": _final_bl(blind),
                          "zero_optical": _final_bl(zeroed)},
+            # seeing: the mean share of the second half each creature spends within 1 BL of the destination
+            "within_1bl_last_half": sum(c.get("within_1bl_last_half", math.nan) for c in see["creatures"]) / n,
             "every_creature_closer": closer, "apart_by_sight": apart, "passes": bool(closer and apart)}
 
 

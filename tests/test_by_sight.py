@@ -95,6 +95,21 @@ def test_by_sight_on_a_swarm_run_is_the_three_replays_and_the_rule(tiny_runs, ca
         assert row["passes"] == (row["creatures_closer"] == 4 and e["blind_to_others"] > 0
                                  and e["blind_to_others"] >= 5 * e["seeing"])
     assert res["bar_met"] == all(r["passes"] for r in res["rows"])
+    # examples/by_sight_table.py: one docs row per pattern, its cells those of the report
+    import importlib.util
+    from pathlib import Path
+    spec = importlib.util.spec_from_file_location(
+        "by_sight_table", Path(__file__).resolve().parents[1] / "examples" / "by_sight_table.py")
+    table = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(table)
+    md = table.rows("r|N=4", res)
+    assert len(md) == 2
+    for line, row in zip(md, res["rows"]):
+        cells = [c.strip() for c in line.strip("|").split("|")]
+        e = row["contact_events"]
+        assert cells[:3] == ["r", "N=4", row["pattern_name"]]
+        assert cells[3] == f"{e['seeing']} / {e['blind_to_others']} / {e['zero_optical']}"
+        assert cells[-1] == ("yes" if row["passes"] else "no")
     assert main(["analyze", str(run), "--by-sight", "--steps", "60", "--no-progress"]) == 0
     out = capsys.readouterr().out
     lines = out.splitlines()  # title, two header lines, a line per pattern, the bar

@@ -10,7 +10,6 @@ bar's line per file.
 from __future__ import annotations
 
 import json
-import math
 import sys
 from pathlib import Path
 
@@ -24,8 +23,8 @@ def rows(label: str, res: dict) -> list[str]:
     out = []
     for r in res["rows"]:
         e, m, f = r["contact_events"], r["mean_toward_bl"], r["final_bl"]
-        ratio = "-" if r["contact_ratio"] is None else ("inf" if math.isinf(r["contact_ratio"])
-                                                         else f"{r['contact_ratio']:.1f}")
+        es, eb = e["seeing"], e["blind_to_others"]
+        ratio = "-" if eb == 0 else ("inf" if es == 0 else f"{eb / es:.1f}")
         near = r.get("within_1bl_last_half")
         out.append(f"| {run} | {world} | {r['pattern_name']} | {e['seeing']} / {e['blind_to_others']} / "
                    f"{e['zero_optical']} | {ratio} | {r['least_toward_bl']:+.2f} | {r['creatures_closer']} of "

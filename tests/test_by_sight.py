@@ -30,8 +30,9 @@ def test_the_swarm_rule_needs_every_creature_closer_and_five_times_the_contacts_
     # 0 against 0: nothing was avoided
     row = by_sight.swarm_pattern(_swarm_report(0, closer), _swarm_report(0, closer), _swarm_report(0, closer))
     assert row["contact_ratio"] is None and not row["apart_by_sight"] and not row["passes"]
+    assert by_sight.ratio_text(row["contact_events"]) == "-"
     row = by_sight.swarm_pattern(_swarm_report(0, closer), _swarm_report(3, closer), _swarm_report(0, closer))
-    assert math.isinf(row["contact_ratio"]) and row["passes"]
+    assert row["contact_ratio"] is None and by_sight.ratio_text(row["contact_events"]) == "inf" and row["passes"]
     # one creature a hair farther off fails the pattern
     row = by_sight.swarm_pattern(_swarm_report(0, [0.1, 0.2, 0.3, -0.01]), _swarm_report(300, closer),
                                  _swarm_report(0, closer))
@@ -92,6 +93,7 @@ def test_by_sight_on_a_swarm_run_is_the_three_replays_and_the_rule(tiny_runs, ca
         assert row["within_1bl_last_half"] == pytest.approx(
             sum(c["within_1bl_last_half"] for c in s["creatures"]) / 4, rel=1e-12)
         e = row["contact_events"]
+        assert row["contact_ratio"] == (e["blind_to_others"] / e["seeing"] if e["seeing"] else None)
         assert row["passes"] == (row["creatures_closer"] == 4 and e["blind_to_others"] > 0
                                  and e["blind_to_others"] >= 5 * e["seeing"])
     assert res["bar_met"] == all(r["passes"] for r in res["rows"])
@@ -109,6 +111,7 @@ def test_by_sight_on_a_swarm_run_is_the_three_replays_and_the_rule(tiny_runs, ca
         e = row["contact_events"]
         assert cells[:3] == ["r", "N=4", row["pattern_name"]]
         assert cells[3] == f"{e['seeing']} / {e['blind_to_others']} / {e['zero_optical']}"
+        assert cells[4] == by_sight.ratio_text(e)
         assert cells[-1] == ("yes" if row["passes"] else "no")
     assert main(["analyze", str(run), "--by-sight", "--steps", "60", "--no-progress"]) == 0
     out = capsys.readouterr().out

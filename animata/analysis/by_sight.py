@@ -39,7 +39,8 @@ def swarm_pattern(see: dict, blind: dict, zeroed: dict) -> dict:
     closer = s["creatures_closer"] == n
     return {"pattern": see["pattern"], "pattern_name": see["pattern_name"], "creatures": n,
             "contact_events": {"seeing": es, "blind_to_others": eb, "zero_optical": ez},
-            "contact_ratio": (math.inf if es == 0 else eb / es) if eb > 0 else None,
+            # blind / seeing; None where seeing made none (JSON has no infinity): ratio_text says "inf" or "-"
+            "contact_ratio": eb / es if es > 0 else None,
             "creatures_closer": s["creatures_closer"], "least_toward_bl": s["min_toward_bl"],
             "mean_toward_bl": {"seeing": s["mean_toward_bl"], "blind_to_others": b["mean_toward_bl"],
                                "zero_optical": z["mean_toward_bl"]},
@@ -104,6 +105,13 @@ def check_run(run_dir, scenario: str | None = None, steps: int | None = None, ge
             "rows": rows, **verdict(kind, rows)}
 
 
+def ratio_text(events: dict) -> str:
+    """The contact ratio blind / seeing as printed: "-" where blind made none (nothing to avoid),
+    "inf" where only seeing made none."""
+    es, eb = events["seeing"], events["blind_to_others"]
+    return "-" if eb == 0 else ("inf" if es == 0 else f"{eb / es:.1f}")
+
+
 def _f(v, fmt: str) -> str:
     return "n/a" if v is None or (isinstance(v, float) and math.isnan(v)) else format(v, fmt)
 
@@ -119,8 +127,7 @@ def text(res: dict) -> str:
         out.append(f"{'':<8} {'seeing/blind/zeroed':>22} {'':>6} {'':>8} {'':>8} {'seeing/blind/zeroed':>22}")
         for r in res["rows"]:
             e, m = r["contact_events"], r["mean_toward_bl"]
-            ratio = "-" if r["contact_ratio"] is None else ("inf" if math.isinf(r["contact_ratio"])
-                                                             else f"{r['contact_ratio']:.1f}")
+            ratio = ratio_text(e)
             events = f"{e['seeing']} / {e['blind_to_others']} / {e['zero_optical']}"
             toward = f"{m['seeing']:+.2f} / {m['blind_to_others']:+.2f} / {m['zero_optical']:+.2f}"
             closer = f"{r['creatures_closer']} of {r['creatures']}"

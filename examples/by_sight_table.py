@@ -13,6 +13,8 @@ import json
 import sys
 from pathlib import Path
 
+from animata.analysis.by_sight import ratio_text
+
 HEAD = ("| run | world | pattern | contact events seeing / blind to others / optical zeroed | ratio blind/seeing "
         "| least toward BL seeing | creatures closer seeing | mean toward BL seeing / blind / zeroed "
         "| final BL seeing / blind | near | passes |\n|" + "---|" * 11)
@@ -23,8 +25,7 @@ def rows(label: str, res: dict) -> list[str]:
     out = []
     for r in res["rows"]:
         e, m, f = r["contact_events"], r["mean_toward_bl"], r["final_bl"]
-        es, eb = e["seeing"], e["blind_to_others"]
-        ratio = "-" if eb == 0 else ("inf" if es == 0 else f"{eb / es:.1f}")
+        ratio = ratio_text(e)
         near = r.get("within_1bl_last_half")
         out.append(f"| {run} | {world} | {r['pattern_name']} | {e['seeing']} / {e['blind_to_others']} / "
                    f"{e['zero_optical']} | {ratio} | {r['least_toward_bl']:+.2f} | {r['creatures_closer']} of "

@@ -94,10 +94,8 @@ def check_run(run_dir, scenario: str | None = None, steps: int | None = None, ge
     reports: dict = {}
     for p, v in bar(jobs, progress, desc="by sight", unit="replay"):
         reports[p, v] = analyze_run(run_dir, p, scenario, steps=steps, genome=genome, **_KW[v])
-    if kind == "swarm":
-        rows = [swarm_pattern(*(reports[p, v] for v in VARIANTS[kind])) for p in range(len(sc.patterns))]
-    else:
-        rows = [single_pattern(*(reports[p, v] for v in VARIANTS[kind])) for p in range(len(sc.patterns))]
+    row = swarm_pattern if kind == "swarm" else single_pattern
+    rows = [row(*(reports[p, v] for v in VARIANTS[kind])) for p in range(len(sc.patterns))]
     first = reports[0, "seeing"]
     return {"run_dir": str(run_dir), "scenario": sc.name, "trained_in": first.get("trained_in"),
             "generation": first.get("generation"), "genome": genome, "kind": kind,

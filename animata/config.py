@@ -32,6 +32,11 @@ class RunSection:
     # population is that genome and mutants of it, CMA-ES's mean is it (animata.evolve.seeding).
     # "" = the paper's random start.
     init_from: str = ""
+    # More scenarios the same genome is trained in beside run.scenario (names or .toml files): each
+    # is evaluated like run.scenario and its eq. (13) sum adds to the fitness, so that one controller
+    # is selected for several worlds at once (a swarm of four and of eight). The run's config is
+    # run.scenario's; these scenarios' [config] tables are not applied. [] = run.scenario alone.
+    extra_scenarios: list = field(default_factory=list)
 
 
 @dataclass
@@ -252,7 +257,7 @@ def _check_section(name: str, obj: Any, values: dict, source: str) -> None:
             ok = isinstance(val, type(cur))
         if not ok:
             raise UserError(f"{source}: '{name}.{key}' must be {type(cur).__name__}, got {val!r}")
-        setattr(obj, key, val)
+        setattr(obj, key, list(val) if isinstance(val, list) else val)
 
 
 def apply(cfg: Config, values: dict, source: str = "config") -> Config:
@@ -266,6 +271,7 @@ def apply(cfg: Config, values: dict, source: str = "config") -> Config:
 
 
 MAX_COUNT = 10**9  # generations, control steps: beyond any run, below every integer limit
+MAX_EXTRA_SCENARIOS = 16  # run.extra_scenarios: each is a whole batch of simulations more
 
 
 # The episode's named readings: key -> the values it takes (the first is the paper's, the default).
@@ -316,6 +322,12 @@ def validate(cfg: Config) -> Config:
     need(cfg.run.engine in ENGINES, f"run.engine must be 'local', 'ray' or 'warp', got {cfg.run.engine!r}")
     need(cfg.run.device == "" or cfg.run.device == "cpu" or re.fullmatch(r"cuda(:\d+)?", cfg.run.device) is not None,
          f"run.device must be 'cpu', 'cuda' or 'cuda:N' (or empty: a GPU if any), got {cfg.run.device!r}")
+    extra = cfg.run.extra_scenarios
+    need(all(isinstance(e, str) and e.strip() for e in extra),
+         f"run.extra_scenarios must be a list of scenario names or .toml files, got {extra!r}")
+    need(len(extra) <= MAX_EXTRA_SCENARIOS, f"run.extra_scenarios holds at most {MAX_EXTRA_SCENARIOS} scenarios, got {len(extra)}")
+    need(not extra or cfg.run.engine == "local",
+         f"run.extra_scenarios is supported by --engine local only, not {cfg.run.engine!r}")
     need(cfg.episode.steps >= 1, f"episode.steps must be positive, got {cfg.episode.steps}")
     need(cfg.episode.steps <= MAX_COUNT, f"episode.steps must be <= {MAX_COUNT} ({MAX_COUNT / 60 / 86400:.0f} days "
          f"at 60 Hz), got {cfg.episode.steps}")
@@ -416,7 +428,8 @@ LEGACY = {("ann", "light_gain"): 1.0, ("cpg", "posture"): 0.0, ("ann", "inputs")
           ("episode", "arrival_weight"): 0.0, ("episode", "arrival_measure"): "end",
           ("episode", "propulsion_axis"): "optical", ("run", "init_from"): "",
           ("episode", "swarm_fitness"): "sum", ("episode", "crowding_weight"): 0.0,
-          ("episode", "crowding_distance"): 0.2, ("ann", "negative_light_input"): False}
+          ("episode", "crowding_distance"): 0.2, ("ann", "negative_light_input"): False,
+          ("run", "extra_scenarios"): []}
 
 
 def from_dict(values: dict, source: str) -> Config:

@@ -22,6 +22,9 @@ def add_parser(sub) -> None:
     p.add_argument("--creature", metavar="PATH", help="MJCF creature file (default: built-in salamander)")
     p.add_argument("--init-from", metavar="RUN", help="start the search from a run's best genome (a run directory "
                    "or a genome .json) instead of a random population; the same controller is needed")
+    p.add_argument("--extra-scenario", action="append", default=[], metavar="SCENARIO",
+                   help="also train the same genome in this scenario (name or .toml; repeatable): its patterns "
+                        "add to the fitness (run.extra_scenarios)")
     p.add_argument("--optimizer", choices=["ga", "cmaes"])
     p.add_argument("--engine", choices=["local", "ray", "warp"],
                    help="local: MuJoCo on all cores (default); ray: a Ray cluster; warp: MuJoCo Warp on one device "
@@ -69,6 +72,10 @@ def overrides_from(args) -> dict:
         o["run"]["creature"] = str(Path(args.creature).resolve())
     if getattr(args, "init_from", None):
         o["run"]["init_from"] = str(Path(args.init_from).resolve())
+    if getattr(args, "extra_scenario", None):
+        from animata.world.load import is_scenario_file
+        o["run"]["extra_scenarios"] = [str(Path(x).resolve()) if is_scenario_file(x) else x
+                                       for x in args.extra_scenario]
     for section, vals in parse_set(getattr(args, "set", [])).items():
         o.setdefault(section, {}).update(vals)
     return o

@@ -106,6 +106,9 @@ class EpisodeResult:
     # (n_individuals, n_patterns, n_creatures) what each V L is multiplied by: 1 + w a of
     # episode.arrival_weight, times the crowding factor of episode.crowding_weight; None = eq. (13) exactly
     scale: np.ndarray | None = None
+    # With run.extra_scenarios: every world's own result, run.scenario's first; then fitness is the
+    # sum of the worlds' fitness and unstable is any world's, while V, L and scale stay run.scenario's.
+    worlds: tuple = ()
 
     @property
     def products(self) -> np.ndarray:

@@ -19,6 +19,7 @@ from animata.config import Config
 from animata.control.controller import layout_for
 from animata.errors import UserError
 from animata.evaluate.base import make_evaluator
+from animata.evaluate.worlds import WorldsEvaluator
 from animata.evolve import registry, seeding
 from animata.progress import GenerationProgress
 from animata.run import lock as rundir_lock
@@ -27,7 +28,7 @@ from animata.run.memory import estimate_memory
 from animata.run.rundir import RunDir
 from animata.storage import load_checkpoint, save_checkpoint
 from animata.world.builder import World
-from animata.world.load import load_world
+from animata.world.load import load_extra_worlds, load_world
 
 
 def _stats(f: np.ndarray) -> tuple[float, float, float]:
@@ -117,7 +118,10 @@ def evolve(cfg: Config, out: Path, resume: bool = False, force: bool = False, pr
         cfg = resume_mod.resume_config(cfg, run, meta, explicit)
     # the one world of this run: a resumed run's from its own copies of creature and scenario files
     world = run.world(cfg) if resume else load_world(cfg)
-    estimate_memory(cfg, world)
+    extra_worlds = run.extra_worlds(cfg) if resume else load_extra_worlds(cfg)
+    check_extra_worlds(cfg, world, extra_worlds)
+    for w in (world, *extra_worlds):
+        estimate_memory(cfg, w)
     seed = None  # the genome a new run starts from (run.init_from); a resumed one has its population
     if resume:
         resume_mod.restore_checked(cfg, state, meta, world, run)
@@ -129,7 +133,8 @@ def evolve(cfg: Config, out: Path, resume: bool = False, force: bool = False, pr
     lock = rundir_lock.acquire(run.path)
     res = None
     try:
-        res = _evolve_locked(cfg, run, resume, force, progress, log, explicit, world, ray_address, seed)
+        res = _evolve_locked(cfg, run, resume, force, progress, log, explicit, world, ray_address, seed,
+                             extra_worlds)
         if keep_lock:
             res.lock = lock
         return res
@@ -138,19 +143,39 @@ def evolve(cfg: Config, out: Path, resume: bool = False, force: bool = False, pr
             rundir_lock.release(lock)
 
 
+def check_extra_worlds(cfg: Config, world: World, extra_worlds: list[World]) -> None:
+    """Refuse (one line) extra scenarios one genome cannot drive as it drives run.scenario's."""
+    if extra_worlds and cfg.run.engine != "local":
+        raise UserError(f"run.extra_scenarios is supported by --engine local only, not {cfg.run.engine!r}")
+    n_genes = layout_for(world, cfg).n_genes
+    for name, w in zip(cfg.run.extra_scenarios, extra_worlds):
+        if layout_for(w, cfg).n_genes != n_genes:
+            raise UserError(f"run.extra_scenarios: {name} gives the controller {layout_for(w, cfg).n_genes} genes, "
+                            f"{cfg.run.scenario} {n_genes}: one genome cannot drive both")
+
+
 def _best_record(cfg: Config, res, genomes: np.ndarray, g: int) -> dict:
-    """best.json's record of the generation's best individual."""
+    """best.json's record of the generation's best individual. With run.extra_scenarios, fitness is
+    the sum over all the worlds; pattern_fitness, V and L are run.scenario's (what its replay
+    reproduces), and extra_scenarios holds each extra world's own fitness and pattern_fitness."""
     i = int(np.argmax(res.fitness))
-    return {"fitness": float(res.fitness[i]), "generation": g,
-            "pattern_fitness": res.pattern_fitness(cfg.episode.swarm_fitness)[i].tolist(),
-            "V": res.V[i].tolist(), "L": res.L[i].tolist(),
-            "genome": genomes[i].tolist(), "n_genes": genomes.shape[1],
-            "scenario": cfg.run.scenario, "optimizer": cfg.run.optimizer}
+    rec = {"fitness": float(res.fitness[i]), "generation": g,
+           "pattern_fitness": res.pattern_fitness(cfg.episode.swarm_fitness)[i].tolist(),
+           "V": res.V[i].tolist(), "L": res.L[i].tolist(),
+           "genome": genomes[i].tolist(), "n_genes": genomes.shape[1],
+           "scenario": cfg.run.scenario, "optimizer": cfg.run.optimizer}
+    if res.worlds:
+        own, *extra = res.worlds
+        rec["scenario_fitness"] = float(own.fitness[i])
+        rec["extra_scenarios"] = [{"scenario": name, "fitness": float(r.fitness[i]),
+                                   "pattern_fitness": r.pattern_fitness(cfg.episode.swarm_fitness)[i].tolist()}
+                                  for name, r in zip(cfg.run.extra_scenarios, extra)]
+    return rec
 
 
 def _evolve_locked(cfg: Config, run: RunDir, resume: bool, force: bool, progress: bool, log,
                    explicit: dict | None, world: World, ray_address: str | None,
-                   seed: dict | None = None) -> RunResult:
+                   seed: dict | None = None, extra_worlds: list[World] = ()) -> RunResult:
     out = run.path
     run.check(resume, force)
     stored_generations = None
@@ -170,10 +195,15 @@ def _evolve_locked(cfg: Config, run: RunDir, resume: bool, force: bool, progress
                    if isinstance(seed.get("fitness"), (int, float)) and "generation" in seed else "")
                 + ("; its S_L- synapses start at 0" if "widened" in seed else ""))
     n_ind = len(opt.ask())
-    evaluator = make_evaluator(world, cfg, n_ind, ray_address)
+    worlds = (world, *extra_worlds)
+    sizes = [n_ind * len(w.scenario.patterns) * cfg.episode.steps for w in worlds]
+    if extra_worlds:
+        evaluator = WorldsEvaluator([make_evaluator(w, cfg, n_ind, ray_address) for w in worlds], sizes)
+    else:
+        evaluator = make_evaluator(world, cfg, n_ind, ray_address)
     bar = GenerationProgress(cfg.run.generations, opt.generation, cfg.episode.steps / cfg.episode.control_hz,
                              enabled=progress)
-    sim_steps = n_ind * len(world.scenario.patterns) * cfg.episode.steps
+    sim_steps = sum(sizes)
     interrupted = None
     intr = None
     try:

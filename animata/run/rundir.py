@@ -6,6 +6,7 @@
     generation0.json   the best of generation 0 (the baseline analysis compares with)
     creature.xml       the creature the run used, if given as a file
     scenario.toml      the scenario the run used (a file's copy, or the built-in's text at the run's start)
+    scenario-extra-K.toml  the same for the K-th of run.extra_scenarios (K = 1, 2, ...), if any
     init.json          the genome the search started from, with its source (only with run.init_from)
     checkpoint.json/.npz   everything needed to resume bit for bit (animata.storage)
     run.lock           held by the process writing the run (animata.run.lock)
@@ -31,7 +32,7 @@ from animata.storage import (CHECKPOINT_JSON, CHECKPOINT_NPZ, NEXT_NPZ, atomic_w
                              nearest_existing, unwritable)
 from animata.world import scenario as scenario_mod
 from animata.world.builder import World
-from animata.world.load import load_world, scenario_bytes, scenario_for
+from animata.world.load import load_extra_worlds, load_world, scenario_bytes, scenario_for
 
 CONFIG = "config.toml"
 HISTORY = "history.csv"
@@ -52,6 +53,11 @@ HISTORY_COLUMNS = ["generation", "best", "mean", "std", "best_so_far", "unstable
 RUN_MARKERS = (CONFIG, HISTORY, CHECKPOINT, BEST)
 # what a forced new run removes: the previous run's own files, nothing else
 _RUN_FILES = RUN_MARKERS + (CHECKPOINT_NPZ, NEXT_NPZ, CREATURE, SCENARIO, GENERATION0, INIT)
+
+
+def extra_scenario_name(k: int) -> str:
+    """The file name of the copy of the k-th (from 1) of run.extra_scenarios."""
+    return f"scenario-extra-{k}.toml"
 
 
 def history_text(rows: list[dict]) -> str:
@@ -126,6 +132,14 @@ class RunDir:
         """The run's scenario (its saved copy wins over the file or built-in of that name)."""
         return scenario_for(cfg, self.path / SCENARIO)
 
+    def extra_copies(self, cfg: Config) -> list[Path]:
+        """Where the copies of run.extra_scenarios are (or go), in order."""
+        return [self.path / extra_scenario_name(k + 1) for k in range(len(cfg.run.extra_scenarios))]
+
+    def extra_worlds(self, cfg: Config) -> list[World]:
+        """The worlds of run.extra_scenarios, from the run's saved copies."""
+        return load_extra_worlds(cfg, self.path / CREATURE, self.extra_copies(cfg))
+
     def world(self, cfg: Config, own_scenario: bool = True) -> World:
         """The run's world, from its saved copies of the creature and scenario if any. own_scenario=False:
         cfg.run.scenario names another world (a replay elsewhere): that one, not the run's copy."""
@@ -171,11 +185,13 @@ class RunDir:
         and the genome the search starts from, if any (seed: animata.evolve.seeding.read_seed)."""
         self.create()
         if force:
-            for m in _RUN_FILES:
+            for m in _RUN_FILES + tuple(extra_scenario_name(k) for k in range(1, config_mod.MAX_EXTRA_SCENARIOS + 1)):
                 (self.path / m).unlink(missing_ok=True)
         if cfg.run.creature:
             atomic_write_text(self.path / CREATURE, world.creature.xml)
         atomic_write(self.path / SCENARIO, scenario_bytes(cfg.run.scenario))  # built-in or file
+        for name, copy in zip(cfg.run.extra_scenarios, self.extra_copies(cfg)):
+            atomic_write(copy, scenario_bytes(name))
         if seed is not None:
             atomic_write_text(self.path / INIT, json.dumps(seed))
         atomic_write_text(self.config_file, cfg.to_toml())

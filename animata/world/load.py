@@ -42,7 +42,27 @@ def scenario_bytes(name_or_path: str) -> bytes:
     return scenario_mod.source(name_or_path)[0].read_bytes()
 
 
+def _build(cfg: Config, scenario: scenario_mod.Scenario, creature_copy: Path | None) -> World:
+    return build_world(scenario, creature_for(cfg, creature_copy), cfg.episode.substeps,
+                       cfg.episode.integrator, cfg.episode.control_hz, cfg.episode.physics)
+
+
 def load_world(cfg: Config, creature_copy: Path | None = None, scenario_copy: Path | None = None) -> World:
     """The compiled world of cfg (with a run's saved copies of its creature and scenario files)."""
-    return build_world(scenario_for(cfg, scenario_copy), creature_for(cfg, creature_copy), cfg.episode.substeps,
-                       cfg.episode.integrator, cfg.episode.control_hz, cfg.episode.physics)
+    return _build(cfg, scenario_for(cfg, scenario_copy), creature_copy)
+
+
+def load_extra_worlds(cfg: Config, creature_copy: Path | None = None,
+                      scenario_copies: list[Path] | None = None) -> list[World]:
+    """The worlds of run.extra_scenarios, in order, with the run's creature (and the run's saved
+    copies of those scenarios, which win over the originals as run.scenario's copy does)."""
+    worlds = []
+    for i, name in enumerate(cfg.run.extra_scenarios):
+        saved = scenario_copies[i] if scenario_copies is not None and i < len(scenario_copies) else None
+        if saved is not None and saved.is_file():
+            src = name if is_scenario_file(name) else f"scenario {name}"
+            scenario = scenario_mod.parse(config_mod.read_toml(saved), src)
+        else:
+            scenario = scenario_mod.load(name)
+        worlds.append(_build(cfg, scenario, creature_copy))
+    return worlds

@@ -37,6 +37,10 @@ class RunSection:
     # is selected for several worlds at once (a swarm of four and of eight). The run's config is
     # run.scenario's; these scenarios' [config] tables are not applied. [] = run.scenario alone.
     extra_scenarios: list = field(default_factory=list)
+    # What each extra scenario's fitness is multiplied by before it is added ([] = 1 for each): the
+    # worlds' eq. (13) sums may differ by orders of magnitude (docs/optimizers.md), and a plain sum
+    # then selects for the largest alone.
+    extra_weights: list = field(default_factory=list)
 
 
 @dataclass
@@ -326,6 +330,11 @@ def validate(cfg: Config) -> Config:
     need(all(isinstance(e, str) and e.strip() for e in extra),
          f"run.extra_scenarios must be a list of scenario names or .toml files, got {extra!r}")
     need(len(extra) <= MAX_EXTRA_SCENARIOS, f"run.extra_scenarios holds at most {MAX_EXTRA_SCENARIOS} scenarios, got {len(extra)}")
+    weights = cfg.run.extra_weights
+    need(all(isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) and 0 <= x <= 1e6
+             for x in weights), f"run.extra_weights must be numbers in [0, 1e6], got {weights!r}")
+    need(not weights or len(weights) == len(extra),
+         f"run.extra_weights has {len(weights)} weights for {len(extra)} run.extra_scenarios (one each, or none)")
     need(not extra or cfg.run.engine == "local",
          f"run.extra_scenarios is supported by --engine local only, not {cfg.run.engine!r}")
     need(cfg.episode.steps >= 1, f"episode.steps must be positive, got {cfg.episode.steps}")
@@ -429,7 +438,7 @@ LEGACY = {("ann", "light_gain"): 1.0, ("cpg", "posture"): 0.0, ("ann", "inputs")
           ("episode", "propulsion_axis"): "optical", ("run", "init_from"): "",
           ("episode", "swarm_fitness"): "sum", ("episode", "crowding_weight"): 0.0,
           ("episode", "crowding_distance"): 0.2, ("ann", "negative_light_input"): False,
-          ("run", "extra_scenarios"): []}
+          ("run", "extra_scenarios"): [], ("run", "extra_weights"): []}
 
 
 def from_dict(values: dict, source: str) -> Config:

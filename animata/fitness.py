@@ -25,7 +25,18 @@ def propulsive_velocity(pos0: np.ndarray, pos1: np.ndarray, axis0: np.ndarray, d
     plane first (episode.propulsion_plane = "horizontal"). Returns (...).
     """
     d = 2 if horizontal else 3  # x, y (, z): a slice of all three is the literal term exactly
-    return np.einsum("...kd,...kd->...", (pos1[..., :d] - pos0[..., :d]) / dt, axis0[..., :d])
+    # The sums in one fixed order (x + y + z per sensor, then sensor by sensor), not einsum's: its
+    # order follows the arrays' memory layout, which differs between a batch of one simulation (a
+    # replay) and of several, and changed the last bit of V between them. This order is the one
+    # einsum took for a batch of several, so those results are unchanged.
+    prod = (pos1[..., :d] - pos0[..., :d]) / dt * axis0[..., :d]
+    per_sensor = prod[..., 0]
+    for j in range(1, d):
+        per_sensor = per_sensor + prod[..., j]
+    out = per_sensor[..., 0]
+    for k in range(1, per_sensor.shape[-1]):
+        out = out + per_sensor[..., k]
+    return out
 
 
 def toward(pos: np.ndarray, goal: np.ndarray, axis: np.ndarray) -> np.ndarray:

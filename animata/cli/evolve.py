@@ -25,6 +25,9 @@ def add_parser(sub) -> None:
     p.add_argument("--extra-scenario", action="append", default=[], metavar="SCENARIO",
                    help="also train the same genome in this scenario (name or .toml; repeatable): its patterns "
                         "add to the fitness (run.extra_scenarios)")
+    p.add_argument("--extra-weight", action="append", type=float, default=[], metavar="W",
+                   help="what each --extra-scenario's fitness is multiplied by, in order (run.extra_weights; "
+                        "default 1 each)")
     p.add_argument("--optimizer", choices=["ga", "cmaes"])
     p.add_argument("--engine", choices=["local", "ray", "warp"],
                    help="local: MuJoCo on all cores (default); ray: a Ray cluster; warp: MuJoCo Warp on one device "
@@ -76,6 +79,8 @@ def overrides_from(args) -> dict:
         from animata.world.load import is_scenario_file
         o["run"]["extra_scenarios"] = [str(Path(x).resolve()) if is_scenario_file(x) else x
                                        for x in args.extra_scenario]
+    if getattr(args, "extra_weight", None):
+        o["run"]["extra_weights"] = list(args.extra_weight)
     for section, vals in parse_set(getattr(args, "set", [])).items():
         o.setdefault(section, {}).update(vals)
     return o

@@ -2,7 +2,8 @@
 
 Each world has its own evaluator (its own batch of simulations, built once); a generation is
 evaluated in each in turn, and eq. (13)'s sum runs over the patterns of all of them: the fitness
-is the sum of the worlds' fitness, -inf where any world diverged. Each world's result is computed
+is the sum of the worlds' fitness, each extra world's times its weight (run.extra_weights), -inf
+where any world diverged. Each world's result is computed
 exactly as it would be alone, so the replay of a pattern in any one of them reproduces it.
 """
 from __future__ import annotations
@@ -15,10 +16,10 @@ from animata.evaluate.episode import EpisodeResult
 
 
 class WorldsEvaluator:
-    def __init__(self, evaluators: list, sizes: list[int]):
+    def __init__(self, evaluators: list, sizes: list[int], weights: list[float]):
         """evaluators: run.scenario's first; sizes: each one's simulation steps per generation (its
-        share of the progress bar)."""
-        self.evaluators, self.sizes = evaluators, sizes
+        share of the progress bar); weights: each one's factor (run.scenario's is 1)."""
+        self.evaluators, self.sizes, self.weights = evaluators, sizes, weights
 
     def evaluate(self, genomes: np.ndarray, progress=None) -> EpisodeResult:
         total, done = sum(self.sizes), 0
@@ -28,7 +29,9 @@ class WorldsEvaluator:
             results.append(ev.evaluate(genomes, progress=tick) if tick else ev.evaluate(genomes))
             done += size
         first = results[0]
-        fitness = np.sum([r.fitness for r in results], axis=0)
+        fitness = results[0].fitness.copy()
+        for w, r in zip(self.weights[1:], results[1:]):
+            fitness += w * r.fitness
         unstable = np.any([r.unstable for r in results], axis=0)
         fitness = np.where(unstable | ~np.isfinite(fitness), -np.inf, fitness)
         return dataclasses.replace(first, fitness=fitness, unstable=unstable, worlds=tuple(results))

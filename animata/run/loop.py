@@ -143,6 +143,11 @@ def evolve(cfg: Config, out: Path, resume: bool = False, force: bool = False, pr
             rundir_lock.release(lock)
 
 
+def extra_weights(cfg: Config) -> list[float]:
+    """Each extra scenario's fitness factor (run.extra_weights; 1 each when none are given)."""
+    return [float(x) for x in cfg.run.extra_weights] or [1.0] * len(cfg.run.extra_scenarios)
+
+
 def check_extra_worlds(cfg: Config, world: World, extra_worlds: list[World]) -> None:
     """Refuse (one line) extra scenarios one genome cannot drive as it drives run.scenario's."""
     if extra_worlds and cfg.run.engine != "local":
@@ -156,7 +161,7 @@ def check_extra_worlds(cfg: Config, world: World, extra_worlds: list[World]) -> 
 
 def _best_record(cfg: Config, res, genomes: np.ndarray, g: int) -> dict:
     """best.json's record of the generation's best individual. With run.extra_scenarios, fitness is
-    the sum over all the worlds; pattern_fitness, V and L are run.scenario's (what its replay
+    the (weighted) sum over all the worlds; pattern_fitness, V and L are run.scenario's (what its replay
     reproduces), and extra_scenarios holds each extra world's own fitness and pattern_fitness."""
     i = int(np.argmax(res.fitness))
     rec = {"fitness": float(res.fitness[i]), "generation": g,
@@ -167,9 +172,9 @@ def _best_record(cfg: Config, res, genomes: np.ndarray, g: int) -> dict:
     if res.worlds:
         own, *extra = res.worlds
         rec["scenario_fitness"] = float(own.fitness[i])
-        rec["extra_scenarios"] = [{"scenario": name, "fitness": float(r.fitness[i]),
+        rec["extra_scenarios"] = [{"scenario": name, "fitness": float(r.fitness[i]), "weight": weight,
                                    "pattern_fitness": r.pattern_fitness(cfg.episode.swarm_fitness)[i].tolist()}
-                                  for name, r in zip(cfg.run.extra_scenarios, extra)]
+                                  for name, r, weight in zip(cfg.run.extra_scenarios, extra, extra_weights(cfg))]
     return rec
 
 
@@ -198,7 +203,8 @@ def _evolve_locked(cfg: Config, run: RunDir, resume: bool, force: bool, progress
     worlds = (world, *extra_worlds)
     sizes = [n_ind * len(w.scenario.patterns) * cfg.episode.steps for w in worlds]
     if extra_worlds:
-        evaluator = WorldsEvaluator([make_evaluator(w, cfg, n_ind, ray_address) for w in worlds], sizes)
+        evaluator = WorldsEvaluator([make_evaluator(w, cfg, n_ind, ray_address) for w in worlds], sizes,
+                                    [1.0, *extra_weights(cfg)])
     else:
         evaluator = make_evaluator(world, cfg, n_ind, ray_address)
     bar = GenerationProgress(cfg.run.generations, opt.generation, cfg.episode.steps / cfg.episode.control_hz,

@@ -30,7 +30,7 @@ def mixed(tmp_path_factory):
     that a test may change the original)."""
     cwd = tmp_path_factory.mktemp("mixed")
     shutil.copy(SWARM8, cwd / "eight.toml")
-    r = _evolve(cwd, "run", "--extra-scenario", "eight.toml")
+    r = _evolve(cwd, "run", "--extra-scenario", "eight.toml", "--extra-weight", "2.5")
     assert r.returncode == 0, r.stderr[-2000:]
     return cwd
 
@@ -50,7 +50,7 @@ def test_the_fitness_is_the_sum_of_each_worlds_own_and_each_world_replays_its_sh
     # eq. (13) over all four patterns: each world's fitness is its patterns' sum
     assert best["scenario_fitness"] == pytest.approx(sum(best["pattern_fitness"]), rel=1e-12)
     assert extra["fitness"] == pytest.approx(sum(extra["pattern_fitness"]), rel=1e-12)
-    assert best["fitness"] == best["scenario_fitness"] + extra["fitness"]
+    assert extra["weight"] == 2.5 and best["fitness"] == best["scenario_fitness"] + 2.5 * extra["fitness"]
     assert extra["fitness"] != 0.0 and best["scenario_fitness"] != 0.0
     # the run's own world: the replay is the fitness run, bit for bit
     own = _analyze(mixed / "run")
@@ -67,9 +67,10 @@ def test_the_run_keeps_a_copy_of_each_extra_scenario_and_resumes_bit_for_bit_wit
     copy = run / "scenario-extra-1.toml"
     assert copy.read_bytes() == SWARM8.read_bytes()
     cfg = config.from_dict(config.read_toml(run / "config.toml"), "config.toml")
-    assert cfg.run.extra_scenarios == [str(mixed / "eight.toml")]
+    assert cfg.run.extra_scenarios == [str(mixed / "eight.toml")] and cfg.run.extra_weights == [2.5]
     # three generations straight against two, the original deleted, then a resume to three
-    straight = _evolve(mixed, str(tmp_path / "straight"), "--extra-scenario", "eight.toml", generations=3)
+    straight = _evolve(mixed, str(tmp_path / "straight"), "--extra-scenario", "eight.toml", "--extra-weight", "2.5",
+                       generations=3)
     assert straight.returncode == 0, straight.stderr[-2000:]
     shutil.copytree(run, tmp_path / "resumed")
     (mixed / "eight.toml").rename(mixed / "moved.toml")
@@ -105,6 +106,9 @@ def test_the_extra_world_changes_what_is_selected(mixed, tmp_path):
     (["--extra-scenario", "water", "--engine", "ray"], "run.extra_scenarios is supported by --engine local only"),
     (["--set", "run.extra_scenarios=[1]"], "run.extra_scenarios must be a list of scenario names"),
     (["--set", "run.extra_scenarios=\"water\""], "'run.extra_scenarios' must be list"),
+    (["--extra-scenario", "water", "--extra-weight", "1", "--extra-weight", "2"],
+     "run.extra_weights has 2 weights for 1 run.extra_scenarios"),
+    (["--extra-scenario", "water", "--extra-weight", "-1"], "run.extra_weights must be numbers in [0, 1e6]"),
 ])
 def test_bad_extra_scenarios_are_refused_in_one_line_before_anything_is_written(tmp_path, args, message):
     r = _evolve(tmp_path, "out", *args)
@@ -121,10 +125,10 @@ def test_a_malformed_extra_scenario_file_is_refused_naming_it(tmp_path):
 
 
 def test_old_runs_have_no_extra_scenarios_and_keep_their_fingerprint():
-    assert config.LEGACY[("run", "extra_scenarios")] == []
+    assert config.LEGACY[("run", "extra_scenarios")] == [] == config.LEGACY[("run", "extra_weights")]
     old = config.build("quick").to_dict()
-    del old["run"]["extra_scenarios"]
-    assert config.from_dict(old, "old").run.extra_scenarios == []
+    del old["run"]["extra_scenarios"], old["run"]["extra_weights"]
+    assert config.from_dict(old, "old").run.extra_scenarios == [] == config.from_dict(old, "old").run.extra_weights
     with pytest.raises(UserError, match="at most 16"):
         config.build("quick", overrides={"run": {"extra_scenarios": ["water"] * 17}})
 

@@ -3,8 +3,8 @@
 Each world has its own evaluator (its own batch of simulations, built once); a generation is
 evaluated in each in turn, and eq. (13)'s sum runs over the patterns of all of them: the fitness
 is the sum of the worlds' fitness, each extra world's times its weight (run.extra_weights), -inf
-where any world diverged. Each world's result is computed
-exactly as it would be alone, so the replay of a pattern in any one of them reproduces it.
+where any world diverged. Each world's result is computed exactly as it would be alone, so the
+replay of a pattern in any one of them reproduces it.
 """
 from __future__ import annotations
 
@@ -29,7 +29,7 @@ class WorldsEvaluator:
             results.append(ev.evaluate(genomes, progress=tick) if tick else ev.evaluate(genomes))
             done += size
         first = results[0]
-        fitness = results[0].fitness.copy()
+        fitness = first.fitness.copy()
         for w, r in zip(self.weights[1:], results[1:]):
             fitness += w * r.fitness
         unstable = np.any([r.unstable for r in results], axis=0)

@@ -149,7 +149,8 @@ def extra_weights(cfg: Config) -> list[float]:
 
 
 def check_extra_worlds(cfg: Config, world: World, extra_worlds: list[World]) -> None:
-    """Refuse (one line) extra scenarios one genome cannot drive as it drives run.scenario's."""
+    """Refuse (one line) extra scenarios one genome cannot drive as it drives run.scenario's. The
+    engine is checked here too: a resume may change it after the config was validated."""
     if extra_worlds and cfg.run.engine != "local":
         raise UserError(f"run.extra_scenarios is supported by --engine local only, not {cfg.run.engine!r}")
     n_genes = layout_for(world, cfg).n_genes

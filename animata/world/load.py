@@ -27,14 +27,19 @@ def creature_for(cfg: Config, saved: Path | None = None) -> CreatureInfo:
     return load_creature(cfg.run.creature or None)
 
 
+def scenario_named(name: str, saved: Path | None = None) -> scenario_mod.Scenario:
+    """The scenario `name` (a built-in or a file), or the run's saved copy of it if there is one."""
+    if saved is not None and saved.is_file():
+        src = name if is_scenario_file(name) else f"scenario {name}"
+        return scenario_mod.parse(config_mod.read_toml(saved), src)
+    return scenario_mod.load(name)
+
+
 def scenario_for(cfg: Config, saved: Path | None = None) -> scenario_mod.Scenario:
     """The run's scenario: the run's saved copy (if any) wins over the file or the built-in of that
     name, so that a run replays and resumes in the world it was made in even after a built-in
     scenario changes (runs made before built-ins were copied have no copy and read the built-in)."""
-    if saved is not None and saved.is_file():
-        src = cfg.run.scenario if is_scenario_file(cfg.run.scenario) else f"scenario {cfg.run.scenario}"
-        return scenario_mod.parse(config_mod.read_toml(saved), src)
-    return scenario_mod.load(cfg.run.scenario)
+    return scenario_named(cfg.run.scenario, saved)
 
 
 def scenario_bytes(name_or_path: str) -> bytes:
@@ -56,13 +61,6 @@ def load_extra_worlds(cfg: Config, creature_copy: Path | None = None,
                       scenario_copies: list[Path] | None = None) -> list[World]:
     """The worlds of run.extra_scenarios, in order, with the run's creature (and the run's saved
     copies of those scenarios, which win over the originals as run.scenario's copy does)."""
-    worlds = []
-    for i, name in enumerate(cfg.run.extra_scenarios):
-        saved = scenario_copies[i] if scenario_copies is not None and i < len(scenario_copies) else None
-        if saved is not None and saved.is_file():
-            src = name if is_scenario_file(name) else f"scenario {name}"
-            scenario = scenario_mod.parse(config_mod.read_toml(saved), src)
-        else:
-            scenario = scenario_mod.load(name)
-        worlds.append(_build(cfg, scenario, creature_copy))
-    return worlds
+    copies = scenario_copies or [None] * len(cfg.run.extra_scenarios)
+    return [_build(cfg, scenario_named(name, saved), creature_copy)
+            for name, saved in zip(cfg.run.extra_scenarios, copies)]

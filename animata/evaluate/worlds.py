@@ -26,7 +26,7 @@ class WorldsEvaluator:
         results = []
         for ev, size in zip(self.evaluators, self.sizes):
             tick = None if progress is None else (lambda d, t, base=done: progress(base + d, total))
-            results.append(ev.evaluate(genomes, progress=tick) if tick else ev.evaluate(genomes))
+            results.append(ev.evaluate(genomes, progress=tick))
             done += size
         first = results[0]
         fitness = first.fitness.copy()

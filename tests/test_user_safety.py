@@ -34,9 +34,17 @@ def animata(*args, timeout=900, **kw) -> subprocess.CompletedProcess:
                           timeout=timeout, env=dict(os.environ, PYTHONUNBUFFERED="1"), **kw)
 
 
+def _as_in_a_terminal() -> None:
+    # A job a non-interactive shell starts in the background (`cmd &`, as CI scripts and nohup'd
+    # suites do) inherits SIGINT ignored (POSIX), and Python then leaves it ignored: the render
+    # would ignore the test's Ctrl-C and finish. A user's Ctrl-C reaches a foreground process.
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def start(*args) -> subprocess.Popen:
     return subprocess.Popen([sys.executable, "-m", "animata", *map(str, args)], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, env=dict(os.environ, PYTHONUNBUFFERED="1"))
+                            stderr=subprocess.PIPE, text=True, env=dict(os.environ, PYTHONUNBUFFERED="1"),
+                            preexec_fn=_as_in_a_terminal)
 
 
 def sha(p: Path) -> str:
@@ -139,9 +147,8 @@ def test_ctrl_c_during_render_leaves_the_old_products_intact(rendered_run, tmp_p
         if p.poll() is None:
             p.kill()
             p.communicate()
-    if p.returncode == 0:
-        pytest.skip("the render finished before it could be interrupted")
-    assert p.returncode != 0 and "Traceback" not in err, err
+    # 130: the Ctrl-C stopped it (a render here takes seconds after its temp video appears)
+    assert p.returncode == 130 and "Traceback" not in err, (p.returncode, err[-2000:])
     after = snapshot(d)
     assert sorted(after) == sorted(before)  # no temporary file left, nothing removed
     assert after["best.mp4"] == before["best.mp4"]  # the video being replaced: the old one, byte for byte

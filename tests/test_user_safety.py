@@ -2,12 +2,13 @@
 
 - two processes on one run directory: the second is refused naming the first's pid; the first's
   run is untouched and resumes (the run lock, animata/run/lock.py);
-- Ctrl-C during a render leaves the previous products byte for byte; an incomplete product (as an
+- Ctrl-C or SIGTERM during a render leaves the previous products byte for byte; an incomplete product (as an
   older version or a crash left it) is re-rendered without --force, complete ones are kept;
 - SIGTERM inside a very long generation stops within 5 s and says truthfully that nothing was saved;
 - instability is never missed: a start at x = 1e12 m (MuJoCo resets it at DOF 0) and a NaN genome
   are unstable; analyze prints the replay's own fitness beside the stored one and flags a mismatch;
 - a creature file's <option> gives one warning in our words, not MuJoCo's attach conflict.
+- a reader that goes away (`animata scenarios | head -1`) ends it with exit 141, no traceback.
 """
 from __future__ import annotations
 
@@ -132,7 +133,10 @@ def rendered_run(tmp_path_factory) -> Path:
     return d
 
 
-def test_ctrl_c_during_render_leaves_the_old_products_intact(rendered_run, tmp_path):
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["ctrl_c", "sigterm"])
+def test_ctrl_c_during_render_leaves_the_old_products_intact(rendered_run, tmp_path, sig):
+    """Ctrl-C, or SIGTERM (kill, timeout, a scheduler), while the video is encoded: the temporary
+    video goes, ffmpeg with it, and the old video stays; the exit says which signal."""
     d = tmp_path / "run"
     shutil.copytree(rendered_run, d)
     before = snapshot(d)
@@ -141,14 +145,16 @@ def test_ctrl_c_during_render_leaves_the_old_products_intact(rendered_run, tmp_p
     try:
         wait_for(lambda: any(d.glob(".best.mp4.*.tmp.mp4")) or (d / "best.mp4").stat().st_mtime_ns != mtime, p)
         time.sleep(0.5)  # the video is being encoded
-        p.send_signal(signal.SIGINT)
+        p.send_signal(sig)
         out, err = p.communicate(timeout=300)
     finally:
         if p.poll() is None:
             p.kill()
             p.communicate()
-    # 130: the Ctrl-C stopped it (a render here takes seconds after its temp video appears)
-    assert p.returncode == 130 and "Traceback" not in err, (p.returncode, err[-2000:])
+    # 130 / 143: the signal stopped it (a render here takes seconds after its temp video appears)
+    assert p.returncode == 128 + sig and "Traceback" not in err, (p.returncode, err[-2000:])
+    assert err.strip().splitlines()[-1] == ("animata: interrupted" if sig == signal.SIGINT
+                                            else "animata: terminated (SIGTERM)"), err[-2000:]
     after = snapshot(d)
     assert sorted(after) == sorted(before)  # no temporary file left, nothing removed
     assert after["best.mp4"] == before["best.mp4"]  # the video being replaced: the old one, byte for byte
@@ -306,3 +312,14 @@ def test_creature_option_is_one_warning_in_our_words(tmp_path):
     lines = [l for l in r.stderr.splitlines() if l.strip()]
     assert lines == [f"animata: warning: creature {xml}: its <option> is ignored (the scenario and the config "
                      "set timestep, gravity, integrator and the other physics options)"], r.stderr
+
+
+# -- 9. a reader that goes away ------------------------------------------------------------
+def test_output_closed_early_exits_quietly():
+    """`animata scenarios | head -1`: the pipe's reader is gone before the listing is written;
+    exit 141 (SIGPIPE's code, as Unix tools give) with no traceback."""
+    p = subprocess.Popen([sys.executable, "-m", "animata", "scenarios"], stdout=subprocess.PIPE,
+                         stderr=subprocess.PIPE, text=True)
+    p.stdout.close()  # long before the interpreter has started and written anything
+    err = p.stderr.read()
+    assert p.wait(timeout=120) == 141 and "Traceback" not in err and "Error" not in err, err

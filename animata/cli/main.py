@@ -3,6 +3,8 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
+import signal
 import sys
 
 from animata.errors import UserError
@@ -43,16 +45,44 @@ def parser() -> argparse.ArgumentParser:
     return p
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM (kill, timeout, a job scheduler) outside a generation: unwound like a Ctrl-C, so
+    each product's temporary file is removed and its ffmpeg closed; the old products stay."""
+
+
+def _on_sigterm(main_pid: int):
+    def handle(signum, frame):
+        if os.getpid() != main_pid:  # a forked child: SIGTERM's default, as before
+            signal.signal(signal.SIGTERM, signal.SIG_DFL)
+            os.kill(os.getpid(), signal.SIGTERM)
+            return
+        raise Terminated
+    return handle
+
+
 def main(argv: list[str] | None = None) -> int:
     args = parser().parse_args(argv)
+    # evolve's generations take SIGINT and SIGTERM over themselves (animata/run/loop.py) and give
+    # this handler back after; an inherited SIGINT ignore (a background job) is left as it is
+    own = signal.getsignal(signal.SIGTERM) == signal.SIG_DFL and \
+        signal.signal(signal.SIGTERM, _on_sigterm(os.getpid())) is not None
     try:
         return int(args.func(args) or 0)
     except UserError as e:
         print(f"animata: error: {e}", file=sys.stderr)
         return 2
+    except BrokenPipeError:  # the reader went away (`animata scenarios | head`): no traceback
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # nor one at exit's flush
+        return 141
+    except Terminated:
+        print("animata: terminated (SIGTERM)", file=sys.stderr)
+        return 143
     except KeyboardInterrupt:
         print("animata: interrupted", file=sys.stderr)
         return 130
+    finally:
+        if own:  # main() called in-process (tests, notebooks) leaves the caller's SIGTERM as it was
+            signal.signal(signal.SIGTERM, signal.SIG_DFL)
 
 
 if __name__ == "__main__":

@@ -50,39 +50,70 @@ class Terminated(KeyboardInterrupt):
     each product's temporary file is removed and its ffmpeg closed; the old products stay."""
 
 
-def _on_sigterm(main_pid: int):
-    def handle(signum, frame):
-        if os.getpid() != main_pid:  # a forked child: SIGTERM's default, as before
-            signal.signal(signal.SIGTERM, signal.SIG_DFL)
-            os.kill(os.getpid(), signal.SIGTERM)
+class _Signals:
+    """Ctrl-C and SIGTERM outside evolve's generations, remembered as well as raised: a library
+    that turns the unwinding into an error of its own (ffmpeg closed on a cut-short file) cannot
+    make a signalled command look like a failed product (exit 1) or a success."""
+
+    MESSAGES = {signal.SIGINT: ("animata: interrupted", 130), signal.SIGTERM: ("animata: terminated (SIGTERM)", 143)}
+
+    def __init__(self):
+        self.hit: int | None = None
+        self.pid = os.getpid()
+        self.old: dict = {}
+
+    def __enter__(self):
+        # an inherited SIGINT ignore (a job a script started in the background) is left as it is
+        if signal.getsignal(signal.SIGINT) is signal.default_int_handler:
+            self.old[signal.SIGINT] = signal.signal(signal.SIGINT, self._handle)
+        if signal.getsignal(signal.SIGTERM) == signal.SIG_DFL:
+            self.old[signal.SIGTERM] = signal.signal(signal.SIGTERM, self._handle)
+        return self
+
+    def _handle(self, signum, frame):
+        if os.getpid() != self.pid:  # a forked child: the signal's old behaviour
+            signal.signal(signum, self.old[signum])
+            os.kill(os.getpid(), signum)
             return
-        raise Terminated
-    return handle
+        self.hit = signum
+        raise Terminated if signum == signal.SIGTERM else KeyboardInterrupt
+
+    def __exit__(self, *exc):  # main() called in-process (tests, notebooks) leaves the caller's as they were
+        for s, h in self.old.items():
+            signal.signal(s, h)
+        return False
+
+    def report(self) -> int:
+        line, code = self.MESSAGES[self.hit]
+        print(line, file=sys.stderr)
+        return code
 
 
 def main(argv: list[str] | None = None) -> int:
     args = parser().parse_args(argv)
-    # evolve's generations take SIGINT and SIGTERM over themselves (animata/run/loop.py) and give
-    # this handler back after; an inherited SIGINT ignore (a background job) is left as it is
-    own = signal.getsignal(signal.SIGTERM) == signal.SIG_DFL and \
-        signal.signal(signal.SIGTERM, _on_sigterm(os.getpid())) is not None
-    try:
-        return int(args.func(args) or 0)
-    except UserError as e:
-        print(f"animata: error: {e}", file=sys.stderr)
-        return 2
-    except BrokenPipeError:  # the reader went away (`animata scenarios | head`): no traceback
-        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # nor one at exit's flush
-        return 141
-    except Terminated:
-        print("animata: terminated (SIGTERM)", file=sys.stderr)
-        return 143
-    except KeyboardInterrupt:
-        print("animata: interrupted", file=sys.stderr)
-        return 130
-    finally:
-        if own:  # main() called in-process (tests, notebooks) leaves the caller's SIGTERM as it was
-            signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    # evolve's generations take SIGINT and SIGTERM over themselves (animata/run/loop.py), report
+    # what they saved and give these handlers back after
+    with _Signals() as sig:
+        try:
+            code = int(args.func(args) or 0)
+        except UserError as e:
+            print(f"animata: error: {e}", file=sys.stderr)
+            return 2
+        except BrokenPipeError:  # the reader went away (`animata scenarios | head`): no traceback
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # nor one at exit's flush
+            return 141
+        except Terminated:
+            print("animata: terminated (SIGTERM)", file=sys.stderr)
+            return 143
+        except KeyboardInterrupt:
+            if sig.hit is None:
+                sig.hit = signal.SIGINT
+            return sig.report()
+        except Exception:
+            if sig.hit is None:
+                raise
+            return sig.report()  # the signal's unwinding became another error on the way
+        return code if sig.hit is None else sig.report()
 
 
 if __name__ == "__main__":

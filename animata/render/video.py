@@ -333,6 +333,7 @@ def _render_in_process(model, trajs, path: Path | None, opts: dict, progress: bo
     titles = o["titles"] if o["titles"] is not None else len(trajs) > 1
     frames_dir = Path(o["frames_dir"]) if o["frames_dir"] else None
     t0 = time.perf_counter()
+    import contextlib
     from contextlib import ExitStack
 
     from animata.storage import atomic_dir, atomic_path
@@ -347,6 +348,7 @@ def _render_in_process(model, trajs, path: Path | None, opts: dict, progress: bo
             tmp = stack.enter_context(atomic_path(path))
         ftmp = stack.enter_context(atomic_dir(frames_dir)) if frames_dir is not None else None
         writer = renderer = None
+        finished = False
         try:  # ffmpeg (its own process group: a Ctrl-C reaches only us) is stopped before the temp file goes
             if tmp is not None:
                 # Frames stream into ffmpeg (no whole video in memory). quality 6 -> libx264 -crf 20; sizes
@@ -398,11 +400,16 @@ def _render_in_process(model, trajs, path: Path | None, opts: dict, progress: bo
                     n += 1
                     bar.update(1)
             bar.close()
+            finished = True
         finally:
             if renderer is not None:
                 renderer.close()
             if writer is not None:
-                writer.close()
+                if finished:
+                    writer.close()
+                else:  # unwinding (an error, Ctrl-C, SIGTERM): ffmpeg's complaint about the cut file must not replace why
+                    with contextlib.suppress(Exception):
+                        writer.close()
     return {"path": str(path) if path is not None else None, "frames": n, "fps": fps_out, "width": width,
             "height": height, "camera": o["camera"], "samples": int(o["samples"]), "shadows": o["shadows"],
             "segments": [len(s[4]) for s in segs], "frames_dir": str(frames_dir) if frames_dir else None,

@@ -83,8 +83,8 @@ class _Signals:
             signal.signal(s, h)
         return False
 
-    def report(self) -> int:
-        line, code = self.MESSAGES[self.hit]
+    def report(self, default: int | None = None) -> int:
+        line, code = self.MESSAGES[self.hit or default]
         print(line, file=sys.stderr)
         return code
 
@@ -102,13 +102,8 @@ def main(argv: list[str] | None = None) -> int:
         except BrokenPipeError:  # the reader went away (`animata scenarios | head`): no traceback
             os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # nor one at exit's flush
             return 141
-        except Terminated:
-            print("animata: terminated (SIGTERM)", file=sys.stderr)
-            return 143
-        except KeyboardInterrupt:
-            if sig.hit is None:
-                sig.hit = signal.SIGINT
-            return sig.report()
+        except KeyboardInterrupt:  # Ctrl-C, or SIGTERM raised as Terminated
+            return sig.report(signal.SIGINT)
         except Exception:
             if sig.hit is None:
                 raise

@@ -334,12 +334,11 @@ def _render_in_process(model, trajs, path: Path | None, opts: dict, progress: bo
     frames_dir = Path(o["frames_dir"]) if o["frames_dir"] else None
     t0 = time.perf_counter()
     import contextlib
-    from contextlib import ExitStack
 
     from animata.storage import atomic_dir, atomic_path
     n = 0
     lines: list[str] = []
-    with ExitStack() as stack:
+    with contextlib.ExitStack() as stack:
         # ffmpeg writes a temporary file beside the target, renamed over it once complete: an
         # interrupted or failed render leaves the previous video as it was (the PNG folder too)
         tmp = None

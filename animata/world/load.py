@@ -63,4 +63,4 @@ def load_extra_worlds(cfg: Config, creature_copy: Path | None = None,
     copies of those scenarios, which win over the originals as run.scenario's copy does)."""
     copies = scenario_copies or [None] * len(cfg.run.extra_scenarios)
     return [_build(cfg, scenario_named(name, saved), creature_copy)
-            for name, saved in zip(cfg.run.extra_scenarios, copies)]
+            for name, saved in zip(cfg.run.extra_scenarios, copies, strict=True)]

@@ -5,13 +5,13 @@
 
 Held-out obstacle-course placements, seeing against the optical sensors zeroed; shore patterns A
 and B, seeing S_P against S_P zeroed for the controller (paths, and the spine's wave through the
-media); the swarm at N = 4 and N = 8, seeing against
+media); a run on a beach seen from the side (--beach), seeing against the optical sensors zeroed; the swarm at N = 4 and N = 8, seeing against
 blind to the others. Each is replayed for --course-steps, --shore-steps or --swarm-steps control
 steps (default 3000, 1200 and 3000)."""
 import argparse
 from pathlib import Path
 
-from animata.analysis.figures import medium_wave_figure, paths_figure
+from animata.analysis.figures import medium_wave_figure, paths_figure, profile_figure
 from animata.analysis.variants import replay_variant
 
 SCENARIOS = Path(__file__).resolve().parent / "scenarios"
@@ -37,6 +37,19 @@ def shore(run: Path, img: Path, steps: int, tag: str = "") -> None:
                            f"shore pattern {name} ({way}), {run.name}: lateral spine angles and the head's medium")
 
 
+def beach(run: Path, img: Path, steps: int, scenario: Path | None, tag: str = "") -> None:
+    """Side views of each pattern (of `scenario`, default the run's own): seeing against the
+    optical sensors zeroed, over the beach and the water."""
+    from animata.world import scenario as scenario_mod
+    sc = scenario_mod.load(str(scenario if scenario else run / "scenario.toml"))
+    for p, pat in enumerate(sc.patterns):
+        kw = {"scenario": str(scenario)} if scenario else {}
+        m, t, _ = replay_variant(run, p, steps=steps, **kw)
+        mb, tb, _ = replay_variant(run, p, steps=steps, zero_optical=True, **kw)
+        profile_figure([("seeing", m, t), ("optical sensors zeroed", mb, tb)], img / f"beach{tag}_{pat.name}.png",
+                       f"{sc.name} pattern {pat.name}, {run.name}: head height, {steps / 60:.0f} s")
+
+
 def swarm(run: Path, img: Path, steps: int, tag: str = "", zeroed: bool = False) -> None:
     for scenario, p, world in ((None, 0, "N4_A"), (str(SCENARIOS / "swarm-heldout.toml"), 0, "N4_H1"),
                                (str(SCENARIOS / "swarm-8.toml"), 0, "N8_A")):
@@ -60,6 +73,10 @@ def main(argv=None) -> None:
     ap.add_argument("--shore", type=Path, help="a shore run")
     ap.add_argument("--shore-steps", type=int, default=1200)
     ap.add_argument("--shore-tag", default="", help="file names shore<TAG>_pressure_A.png, shore<TAG>_wave_A.png ...")
+    ap.add_argument("--beach", type=Path, help="a run on a beach (shore10-b-near, shore10): side views")
+    ap.add_argument("--beach-scenario", type=Path, help="replay it there (default: the run's own scenario)")
+    ap.add_argument("--beach-steps", type=int, default=1200)
+    ap.add_argument("--beach-tag", default="", help="file names beach<TAG>_B.png ...")
     ap.add_argument("--swarm", type=Path, help="a swarm run")
     ap.add_argument("--swarm-steps", type=int, default=3000)
     ap.add_argument("--swarm-tag", default="", help="file names swarm<TAG>_N4_A.png ...")
@@ -71,6 +88,8 @@ def main(argv=None) -> None:
         course(a.course, a.img, a.course_steps, a.course_tag, a.course_heldout)
     if a.shore:
         shore(a.shore, a.img, a.shore_steps, a.shore_tag)
+    if a.beach:
+        beach(a.beach, a.img, a.beach_steps, a.beach_scenario, a.beach_tag)
     if a.swarm:
         swarm(a.swarm, a.img, a.swarm_steps, a.swarm_tag, a.swarm_zeroed)
 

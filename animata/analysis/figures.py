@@ -72,8 +72,64 @@ def paths_figure(entries: list[tuple[str, object, object]], path: Path, title: s
         ax.set_xlim(*xlim)
     if ylim:
         ax.set_ylim(*ylim)
+    return _finish(plt, fig, ax, path, title, "y (m)")
+
+
+def ground_profile(model, xs: np.ndarray, y: float) -> np.ndarray:
+    """Height of the world's solid ground under each x at this y, by rays cast straight down (the
+    drawn water surface and the creatures left out: only geoms that collide and are static)."""
+    d = mujoco.MjData(model)
+    mujoco.mj_forward(model, d)
+    gid = np.array([-1], dtype=np.int32)
+    static = model.body_weldid[model.geom_bodyid] == 0
+    hits = []
+    for x in xs:
+        z, start = np.nan, 5.0
+        while True:  # walk down through the geoms that are not ground
+            dist = mujoco.mj_ray(model, d, np.array([x, y, start]), np.array([0.0, 0.0, -1.0]), None, 1, -1, gid)
+            if dist < 0:
+                break
+            g = int(gid[0])
+            if static[g] and (model.geom_contype[g] or model.geom_conaffinity[g]):
+                z = start - dist
+                break
+            start = start - dist - 1e-4
+        hits.append(z)
+    return np.array(hits)
+
+
+def profile_figure(entries: list[tuple[str, object, object]], path: Path, title: str = "") -> Path:
+    """Side view (x, z) of the head's path for each (label, model, trajectory), over the ground's
+    profile along the first path's start line and the water surface: did it climb out?"""
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(6.4, 3.4), dpi=100)
+    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    styles = ["-", "--", ":", "-."]
+    xs_all = []
+    for i, (label, model, traj) in enumerate(entries):
+        b = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "c0/head")
+        xz = traj.xpos[:, b][:, [0, 2]]
+        xs_all.append(xz[:, 0])
+        ax.plot(xz[:, 0], xz[:, 1], styles[i % 4], color=colors[i % len(colors)], lw=1.4, label=label)
+        ax.plot(xz[0, 0], xz[0, 1], "o", color="k", ms=3)
+        ax.plot(xz[-1, 0], xz[-1, 1], ">", color=colors[i % len(colors)], ms=5)
+    model, traj = entries[0][1], entries[0][2]
+    lo, hi = float(np.min([x.min() for x in xs_all])) - 0.4, float(np.max([x.max() for x in xs_all])) + 0.4
+    xs = np.linspace(lo, hi, 120)
+    b = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "c0/head")
+    ground = ground_profile(model, xs, float(traj.xpos[0, b, 1]) + 3.0)  # beside the creature, same x
+    ax.fill_between(xs, np.nanmin(ground) - 0.05, ground, color=(0.5, 0.46, 0.38), alpha=0.6, lw=0)
+    wz = traj.meta.get("water_surface_z")
+    if wz is not None:
+        ax.fill_between(xs, ground, np.maximum(ground, float(wz)), color=(0.2, 0.45, 0.8), alpha=0.3, lw=0,
+                        label="water")
+    return _finish(plt, fig, ax, path, title, "head height z (m)")
+
+
+def _finish(plt, fig, ax, path, title: str, ylabel: str) -> Path:
+    """x against `ylabel`, the title, a light grid and the legend; then saved."""
     ax.set_xlabel("x (m)")
-    ax.set_ylabel("y (m)")
+    ax.set_ylabel(ylabel)
     ax.set_title(title, fontsize=10)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8, loc="best")

@@ -321,6 +321,20 @@ def _segments(mask: np.ndarray) -> list[tuple[int, int]]:
     return list(zip(np.flatnonzero(d == 1), np.flatnonzero(d == -1)))
 
 
+def out_of_water(body_z: np.ndarray, surface_z: float, fps: float) -> dict:
+    """How far a creature has left the water: body_z (frames, bodies) of its body origins.
+
+    bodies_above_surface_final: the bodies above the surface at the last frame, and of how many;
+    head_above_surface_fraction: the share of frames with the head (body 0) above it;
+    all_out_at_s: the first time every body is above it (None: never). Counted on the bodies'
+    origins, not their geoms: a body whose origin is out may still trail in the water."""
+    above = body_z > surface_z
+    every = np.flatnonzero(above.all(axis=1))
+    return {"bodies_above_surface_final": int(above[-1].sum()), "n_bodies": int(above.shape[1]),
+            "head_above_surface_fraction": float(above[:, 0].mean()),
+            "all_out_at_s": float(every[0] / fps) if len(every) else None}
+
+
 def gait_window(traj, cm: CreatureModel, k: int, sl: slice, target, flee: bool) -> dict:
     """Gait metrics of creature k over the frames ``sl``."""
     fps = traj.fps
@@ -416,6 +430,7 @@ def analyze_trajectory(traj, model, skip_s: float = metrics.GAIT_SKIP_S, min_med
                 g.update({"fraction_of_time": frac, "analysed": True, "frames": [int(a), int(b)]})
                 media[name] = g
             rec["media"] = media
+            rec.update(out_of_water(traj.xpos[:, cm.bodies[k], 2], float(meta["water_surface_z"]), fps))
         creatures.append(rec)
     out = {"scenario": meta.get("scenario"), "pattern": meta.get("pattern"),
            "pattern_name": meta.get("pattern_name"), "generation": meta.get("generation"),

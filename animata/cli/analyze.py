@@ -82,6 +82,11 @@ def _gait_lines(c: dict, indent: str = "  ") -> list[str]:
         f" (touchdowns {_f(c.get('touchdowns_hz'), '.2f')}/s per foot)",
         f"{indent}under water        {_f(100 * c.get('submerged_fraction', 0), '.0f')}% of frames (head S_P = 1)",
     ]
+    if "bodies_above_surface_final" in c:
+        out_at = c.get("all_out_at_s")
+        lines.append(f"{indent}out of the water   {c['bodies_above_surface_final']} of {c['n_bodies']} bodies at the end,"
+                     f" head out {_f(100 * c['head_above_surface_fraction'], '.0f')}% of frames,"
+                     f" all out {'at ' + _f(out_at, '.1f') + ' s' if out_at is not None else 'never'}")
     if "cost_of_transport" in c:
         lines.append(f"{indent}cost of transport  {_f(c['cost_of_transport'])}")
     if "obstacle_contact_events" in c:

@@ -63,21 +63,11 @@ def _world(name: str, water_density: float | None = None):
 
 
 def _ground_z(world, x: float, y: float = 2.0) -> float:
-    """Height of the terrain under (x, y), by a ray cast straight down (y off the creature)."""
-    import mujoco
+    """Height of the terrain under (x, y), by the side view's ray cast (y off the creature)."""
     import numpy as np
-    m = world.model
-    water = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "water")
-    groups = None
-    if water >= 0:  # the drawn surface is not ground: move it to a group the ray leaves out
-        m.geom_group[water] = 5
-        groups = np.array([1, 1, 1, 1, 1, 0], dtype=np.uint8)
-    d = mujoco.MjData(m)
-    mujoco.mj_forward(m, d)
-    gid = np.array([-1], dtype=np.int32)
-    dist = mujoco.mj_ray(m, d, np.array([x, y, 2.0]), np.array([0.0, 0.0, -1.0]), groups, 1, -1, gid)
-    assert dist > 0
-    return 2.0 - dist
+
+    from animata.analysis.figures import ground_profile
+    return float(ground_profile(world.model, np.array([x]), y)[0])
 
 
 @pytest.mark.parametrize("name,deg", [("ramp-dry-10.toml", 10.0), ("shore10.toml", 10.0),

@@ -195,6 +195,11 @@ class CPGSection:
 class SensorSection:
     omega_max: float = 10.0  # rad/s, normalises omega_A (Table 2); larger values are clipped
     pressure_threshold: float = 0.0  # Pa of gauge pressure above which S_P = 1 (eq. 3)
+    # Where cpg.medium_synapses reads the medium: "head" = the mean S_P of the sensors (the
+    # paper's two, on the head); "body" = the share of the creature's bodies whose own gauge
+    # pressure exceeds the threshold, one pressure reading per body like a lateral line
+    # (docs/paper.md, "The medium read along the body"). The ANN reads the sensors' S_P either way.
+    medium_sensing: str = "head"
 
 
 @dataclass
@@ -289,7 +294,8 @@ _WARP_FITNESS = (("propulsion_plane", "3d", "measures eq. (11) in 3-D"),
                  ("arrival_weight", 0.0, "computes eq. (13) only"),
                  ("crowding_weight", 0.0, "has no crowding cost"))
 # What the Warp engine's controller kernels compute: (section, key, the one value, what they do).
-_WARP_CONTROLLER = (("ann", "negative_light_input", False, "read one optical input per sensor"),)
+_WARP_CONTROLLER = (("ann", "negative_light_input", False, "read one optical input per sensor"),
+                    ("sensors", "medium_sensing", "head", "read the medium at the sensors"))
 
 
 def _quoted(value) -> str:
@@ -360,7 +366,7 @@ def validate(cfg: Config) -> Config:
                                    f"(its fitness kernel {kernel}): use --engine local or ray")
         for sec, key, literal, kernel in _WARP_CONTROLLER:
             value = getattr(getattr(cfg, sec), key)
-            need(value == literal, f"{sec}.{key} = {str(value).lower()} is not supported by --engine warp yet "
+            need(value == literal, f"{sec}.{key} = {_quoted(value) if isinstance(value, str) else str(value).lower()} is not supported by --engine warp yet "
                                    f"(its controller kernels {kernel}): use --engine local or ray")
     need(cfg.episode.physics in PHYSICS_SETTINGS,
          f"episode.physics must be one of {', '.join(PHYSICS_SETTINGS)}, got {cfg.episode.physics!r}")
@@ -382,6 +388,10 @@ def validate(cfg: Config) -> Config:
          "cpg.medium_synapses = true needs cpg.phase_synapses = true (it is a second set of them, for the water)")
     need(0.0 < cfg.ann.pressure_gain <= 100.0, f"ann.pressure_gain must be in (0, 100], got {cfg.ann.pressure_gain}")
     need(cfg.cpg.dt_substeps >= 1, f"cpg.dt_substeps must be >= 1, got {cfg.cpg.dt_substeps}")
+    need(cfg.sensors.medium_sensing in ("head", "body"),
+         f'sensors.medium_sensing must be "head" or "body", got {cfg.sensors.medium_sensing!r}')
+    need(cfg.sensors.medium_sensing == "head" or cfg.cpg.medium_synapses,
+         'sensors.medium_sensing = "body" needs cpg.medium_synapses = true (the body\'s reading picks their set)')
     need(cfg.sensors.omega_max > 0, f"sensors.omega_max must be > 0, got {cfg.sensors.omega_max}")
     need(cfg.cmaes.sigma0 > 0, f"cmaes.sigma0 must be > 0, got {cfg.cmaes.sigma0}")
     need(cfg.cmaes.diagonal in ("auto", "true", "false"), "cmaes.diagonal must be auto, true or false")
@@ -420,6 +430,7 @@ def build(preset: str = "paper", file: str | Path | None = None, overrides: dict
         # without phase synapses (the literal one): it is dropped there, not refused
         if not cfg.cpg.phase_synapses:
             cfg.cpg.medium_synapses = False
+            cfg.sensors.medium_sensing = "head"
     if file is not None:
         apply(cfg, read_toml(file), str(file))
     if overrides:
@@ -438,7 +449,7 @@ LEGACY = {("ann", "light_gain"): 1.0, ("cpg", "posture"): 0.0, ("ann", "inputs")
           ("episode", "propulsion_axis"): "optical", ("run", "init_from"): "",
           ("episode", "swarm_fitness"): "sum", ("episode", "crowding_weight"): 0.0,
           ("episode", "crowding_distance"): 0.2, ("ann", "negative_light_input"): False,
-          ("run", "extra_scenarios"): [], ("run", "extra_weights"): []}
+          ("run", "extra_scenarios"): [], ("run", "extra_weights"): [], ("sensors", "medium_sensing"): "head"}
 
 
 def from_dict(values: dict, source: str) -> Config:

@@ -172,7 +172,7 @@ def medium_wave_figure(entries: list[tuple[str, object]], path: Path, title: str
     land). On the right, `zoom_s` seconds from the middle of the longest stretch on land and in
     water: a travelling wave is a set of slanted stripes, a standing wave vertical ones."""
     from matplotlib.colors import ListedColormap
-    from animata.analysis.gait import _segments, _spine_lateral
+    from animata.analysis.gait import _segments, _spine_lateral, in_water
     plt = _plt()
     fig, axes = plt.subplots(len(entries), 3, figsize=(10.0, 1.0 + 2.0 * len(entries)), dpi=100, squeeze=False,
                              gridspec_kw={"width_ratios": [4, 1.2, 1.2]})
@@ -187,7 +187,8 @@ def medium_wave_figure(entries: list[tuple[str, object]], path: Path, title: str
         t = np.asarray(traj.time, dtype=float)
         lim = max(float(np.percentile(np.abs(ang), 99)), 1.0)
         n = ang.shape[0]
-        wet = traj.sensors[:, 0, :, 2].mean(axis=1) > 0.5
+        names = list(traj.meta.get("body_names", []))
+        wet = in_water(traj, np.array([i for i, nm in enumerate(names) if nm.startswith("c0/")], dtype=int))
         ax = row[0]
         im = ax.imshow(ang, aspect="auto", cmap="coolwarm", vmin=-lim, vmax=lim, interpolation="nearest",
                        extent=(t[0], t[-1], n - 0.5, -0.5))

@@ -366,8 +366,7 @@ def gait_window(traj, cm: CreatureModel, k: int, sl: slice, target, flee: bool) 
     out["duty_factor"] = {n: float(v) for n, v in zip(traj.meta.get("feet", range(len(duty))), duty)}
     out["mean_duty_factor"] = float(duty.mean()) if len(duty) else 0.0
     out["touchdowns_hz"] = float(td.mean() / dur) if len(td) else 0.0
-    sp = traj.sensors[sl][:, k, :, 2]
-    out["submerged_fraction"] = float((sp.mean(axis=1) >= 0.5).mean())
+    out["submerged_fraction"] = float(in_water(traj, cm.bodies[k], k)[sl].mean())
     # cost of transport: torque = ctrl * gear applied over frame t -> t+1
     acts, gear = cm.gear[k]
     ctrl = traj.ctrl[sl][:, np.maximum(acts, 0)] * (acts >= 0)
@@ -379,12 +378,24 @@ def gait_window(traj, cm: CreatureModel, k: int, sl: slice, target, flee: bool) 
     return out
 
 
+def in_water(traj, bodies: np.ndarray, k: int = 0) -> np.ndarray:
+    """(T,) bool: creature k is in water in each frame, as its controller's medium reads it: the
+    head's sensors' mean S_P >= 0.5, or, where the phase synapses read the medium along the body
+    (sensors.medium_sensing = body), at least half of its bodies deeper than eq. (3)'s threshold.
+    It is the true medium: a replay with S_P zeroed for the controller records the same."""
+    depth_m = traj.meta.get("medium_body_depth_m")
+    if depth_m is None or traj.meta.get("water_surface_z") is None:
+        return traj.sensors[:, k, :, 2].mean(axis=1) >= 0.5
+    depth = np.clip(float(traj.meta["water_surface_z"]) - traj.xpos[:, bodies, 2], 0.0, None)
+    return (depth > float(depth_m)).mean(axis=1) >= 0.5
+
+
 def analyze_trajectory(traj, model, skip_s: float = metrics.GAIT_SKIP_S, min_medium_s: float = 2.0) -> dict:
     """Every metric of docs/scenarios.md ("Analysis") for each creature of a replayed episode.
 
     skip_s: seconds of start-up transient left out of the gait metrics (the path metrics use the
     whole episode). For scenarios with water, the gait is also measured in each medium, on the
-    longest stretch of at least ``min_medium_s`` with the head's S_P = 1 (water) or 0 (land).
+    longest stretch of at least ``min_medium_s`` in water or on land (in_water).
     """
     meta = traj.meta
     cm = CreatureModel(model, meta)
@@ -418,7 +429,7 @@ def analyze_trajectory(traj, model, skip_s: float = metrics.GAIT_SKIP_S, min_med
         rec["creature_contact_events"] = events(crea)
         if meta.get("water_surface_z") is not None:
             media = {}
-            wet = traj.sensors[:, k, :, 2].mean(axis=1) >= 0.5
+            wet = in_water(traj, cm.bodies[k], k)
             for name, mask in (("land", ~wet), ("water", wet)):
                 runs = [(a, b) for a, b in _segments(mask) if (b - a) >= min_medium_s * fps]
                 frac = float(mask.mean())

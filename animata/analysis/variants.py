@@ -6,7 +6,8 @@
   sees neither the destination nor obstacles nor other creatures).
 * ``blind_to_others``: the other creatures of a swarm are not perceived (their negative lights
   have brightness 0); the destination and the obstacles still are.
-* ``zero_pressure``: the controller reads S_P = 0 (it cannot tell water from air); the recorded
+* ``zero_pressure``: the controller reads S_P = 0 (it cannot tell water from air; with
+  sensors.medium_sensing = body the bodies' pressure readings are zeroed too); the recorded
   readings keep the true S_P, so the analysis still knows which medium each moment is in.
 """
 from __future__ import annotations
@@ -41,6 +42,11 @@ class _ZeroPressure(Simulator):
         reading = reading.copy()
         reading[..., 2] = 0.0
         return super().act(weights, reading, *args, **kwargs)
+
+    def medium(self, *args, **kwargs):
+        """The body's pressure readings are S_P too (sensors.medium_sensing = body): zeroed alike."""
+        p = super().medium(*args, **kwargs)
+        return None if p is None else np.zeros_like(p)
 
 
 class _ZeroOpticalAndPressure(_ZeroPressure, _ZeroOptical):

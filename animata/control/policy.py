@@ -41,6 +41,15 @@ def readings(pos: np.ndarray, mat: np.ndarray, lights: np.ndarray, water, pressu
     return np.stack([s_l, s_i, s_p, *s_neg], axis=-1), axis
 
 
+def body_medium(body_pos: np.ndarray, water, pressure_threshold: float) -> np.ndarray:
+    """(...,) the share of a creature's bodies in water by eq. (3)'s test, from their centres
+    (..., nb, 3): each body's gauge pressure above the threshold (sensors.medium_sensing = body).
+    0 out of water."""
+    if water is None:
+        return np.zeros(body_pos.shape[:-2])
+    return (water.pressure(body_pos) > pressure_threshold).mean(axis=-1)
+
+
 class Policy:
     """The controllers of `rows` rows: their layout, input conditioning and CPG state."""
 
@@ -67,18 +76,23 @@ class Policy:
         """Every row's CPG back to its start state."""
         self.cpg.reset(np.broadcast_to(self.x0, self.cpg.x.shape))
 
-    def medium_mix(self, motor: np.ndarray, reading: np.ndarray) -> np.ndarray:
+    def medium_mix(self, motor: np.ndarray, reading: np.ndarray, medium: np.ndarray | None = None) -> np.ndarray:
         """(n, 2 n_dof) phase synapses from the land and water sets (n, 4 n_dof): (1 - p) land + p water,
         p = the mean S_P the controller reads (0 in air: the land set exactly; 1 under water: the
-        water set exactly). An S_P zeroed for the controller (analyze --zero-pressure) keeps the land set."""
+        water set exactly), or `medium` (n,), the body's share in water (body_medium), where given.
+        An S_P zeroed for the controller (analyze --zero-pressure) keeps the land set."""
         k = 2 * self.layout.n_dof
-        p = reading[..., 2].reshape(len(motor), -1).mean(axis=1, keepdims=True)
+        if medium is None:
+            p = reading[..., 2].reshape(len(motor), -1).mean(axis=1, keepdims=True)
+        else:
+            p = np.asarray(medium, dtype=np.float64).reshape(len(motor), 1)
         return (1.0 - p) * motor[:, :k] + p * motor[:, k:]
 
     def act(self, weights: list[np.ndarray], motor: np.ndarray, reading: np.ndarray, angle: np.ndarray,
-            omega: np.ndarray, rows: slice = slice(None)) -> np.ndarray:
+            omega: np.ndarray, rows: slice = slice(None), medium: np.ndarray | None = None) -> np.ndarray:
         """Normalised torques (n, ndof) of the n rows `rows` from their readings (n, ..., 3) and joint
-        angles and velocities (n, ndof); weights and motor hold those rows only."""
+        angles and velocities (n, ndof); weights and motor hold those rows only. medium (n,): the
+        body's share in water for the phase synapses' mix (sensors.medium_sensing = body), else None."""
         n = len(angle)
         cos_a, om = sensors.joint_inputs(angle, omega, self.cfg.sensors.omega_max)
         sensed = reading * self.input_gain  # S_L x ann.light_gain (x 1.0 is exact: the paper's inputs)
@@ -95,7 +109,7 @@ class Policy:
         g, b, o = self.layout.cpg_parameters(out, self.cfg.cpg)
         if self.layout.phase:
             if self.layout.medium:  # cpg.medium_synapses: the sensors' S_P picks land or water synapses
-                motor = self.medium_mix(motor, reading)
+                motor = self.medium_mix(motor, reading, medium)
             shift = self.layout.phase_shift(out, self.cfg.cpg)
             if shift is not None:  # the ANN moves each quadrature synapse s_i (cpg.phase_modulation)
                 motor = np.concatenate([motor[:, :self.layout.n_dof], motor[:, self.layout.n_dof:] + shift], axis=1)

@@ -34,7 +34,7 @@ from animata import config as config_mod
 from animata.config import Config
 from animata.creature.physics import warning_count
 from animata.control.controller import layout_for
-from animata.control.policy import Policy, readings
+from animata.control.policy import Policy, body_medium, readings
 from animata.world.fluids import apply_forces, fluids
 from animata.world.load import load_world
 
@@ -214,7 +214,10 @@ def _naive_episode(task) -> tuple[float, float]:
         reading, axis = readings(pos, d.site_xmat[sites], lights, water, cfg.sensors.pressure_threshold,
                                  cfg.ann.negative_light_input)
         angle, omega = d.qpos[w.dof_qpos[0]], d.qvel[w.dof_qvel[0]]
-        d.ctrl[act] = policy.act(weights, motor, reading[None], angle[None], omega[None])[0]
+        medium = None
+        if policy.layout.medium and cfg.sensors.medium_sensing == "body":
+            medium = body_medium(d.xpos[w.creature_bodies[0]], water, cfg.sensors.pressure_threshold)[None]
+        d.ctrl[act] = policy.act(weights, motor, reading[None], angle[None], omega[None], medium=medium)[0]
         if water is not None or air is not None:
             apply_forces(water, air, xfrc, d.geom_xpos[None], d.geom_xmat[None], d.xpos[None], d.cvel[None],
                          d.subtree_com[None], d.xipos[None])

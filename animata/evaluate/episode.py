@@ -19,7 +19,7 @@ from mujoco import batch as mjbatch
 
 from animata import fitness as fitness_mod
 from animata.config import Config
-from animata.control.policy import Policy, readings
+from animata.control.policy import Policy, body_medium, readings
 from animata.world.builder import World
 from animata.world.fluids import apply_forces, fluids
 
@@ -153,6 +153,7 @@ class Simulator:
         self._other_roots = np.array([[world.root_body[j] for j in range(n) if j != k] for k in range(n)],
                                      dtype=np.int64).reshape(n, max(n - 1, 0))
         self.policy = Policy(world, cfg, self.rows)
+        self.body_medium = cfg.sensors.medium_sensing == "body"
         self.layout, self.cpg = self.policy.layout, self.policy.cpg
 
     @property
@@ -202,7 +203,16 @@ class Simulator:
         angle = self.qpos[p.sims][:, w.dof_qpos].reshape(rows, -1)
         omega = self.qvel[p.sims][:, w.dof_qvel].reshape(rows, -1)
         motor = self.motor[p.rows] if motor is None else motor
-        return self.policy.act(weights, motor, reading, angle, omega, p.rows), angle
+        return self.policy.act(weights, motor, reading, angle, omega, p.rows, self.medium(p)), angle
+
+    def medium(self, part: Part | None = None) -> np.ndarray | None:
+        """(rows,) the share of each creature's bodies in water, where the phase synapses' mix reads
+        the medium along the body (sensors.medium_sensing = body); None where it reads the sensors."""
+        if not (self.layout.medium and self.body_medium):
+            return None
+        p = self._part(part)
+        pos = self.xpos[p.sims][:, self.world.creature_bodies]  # (n, ncre, nb, 3)
+        return body_medium(pos, self.water, self.cfg.sensors.pressure_threshold).reshape(-1)
 
     # -- an episode ---------------------------------------------------------------------------
     def run(self, genomes: np.ndarray, patterns: list[int], steps: int, recorder=None,

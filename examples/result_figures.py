@@ -5,7 +5,8 @@
 
 Held-out obstacle-course placements, seeing against the optical sensors zeroed; shore patterns A
 and B, seeing S_P against S_P zeroed for the controller (paths, and the spine's wave through the
-media); a run on a beach seen from the side (--beach), seeing against the optical sensors zeroed; the swarm at N = 4 and N = 8, seeing against
+media); a run on a beach seen from the side (--beach), seeing against the optical sensors (or with
+--beach-zero pressure, S_P) zeroed; the swarm at N = 4 and N = 8, seeing against
 blind to the others. Each is replayed for --course-steps, --shore-steps or --swarm-steps control
 steps (default 3000, 1200 and 3000)."""
 import argparse
@@ -34,19 +35,20 @@ def shore(run: Path, img: Path, steps: int, tag: str = "") -> None:
                      f"shore pattern {name} ({way}), {run.name}: {steps / 60:.0f} s")
         medium_wave_figure([("seeing S_P", t), ("S_P zeroed for the controller", tz)],
                            img / f"shore{tag}_wave_{name}.png",
-                           f"shore pattern {name} ({way}), {run.name}: lateral spine angles and the head's medium")
+                           f"shore pattern {name} ({way}), {run.name}: lateral spine angles and the medium")
 
 
-def beach(run: Path, img: Path, steps: int, scenario: Path | None, tag: str = "") -> None:
+def beach(run: Path, img: Path, steps: int, scenario: Path | None, tag: str = "", zero: str = "optical") -> None:
     """Side views of each pattern (of `scenario`, default the run's own): seeing against the
-    optical sensors zeroed, over the beach and the water."""
+    optical sensors zeroed (zero = "optical") or S_P zeroed ("pressure"), over the beach and the water."""
     from animata.world import scenario as scenario_mod
     sc = scenario_mod.load(str(scenario if scenario else run / "scenario.toml"))
     for p, pat in enumerate(sc.patterns):
         kw = {"scenario": str(scenario)} if scenario else {}
         m, t, _ = replay_variant(run, p, steps=steps, **kw)
-        mb, tb, _ = replay_variant(run, p, steps=steps, zero_optical=True, **kw)
-        profile_figure([("seeing", m, t), ("optical sensors zeroed", mb, tb)], img / f"beach{tag}_{pat.name}.png",
+        mb, tb, _ = replay_variant(run, p, steps=steps, **{f"zero_{zero}": True}, **kw)
+        label = "optical sensors zeroed" if zero == "optical" else "S_P zeroed for the controller"
+        profile_figure([("seeing", m, t), (label, mb, tb)], img / f"beach{tag}_{pat.name}.png",
                        f"{sc.name} pattern {pat.name}, {run.name}: head height, {steps / 60:.0f} s")
 
 
@@ -77,6 +79,8 @@ def main(argv=None) -> None:
     ap.add_argument("--beach-scenario", type=Path, help="replay it there (default: the run's own scenario)")
     ap.add_argument("--beach-steps", type=int, default=1200)
     ap.add_argument("--beach-tag", default="", help="file names beach<TAG>_B.png ...")
+    ap.add_argument("--beach-zero", choices=("optical", "pressure"), default="optical",
+                    help="the sense zeroed in the second path (default: the optical sensors)")
     ap.add_argument("--swarm", type=Path, help="a swarm run")
     ap.add_argument("--swarm-steps", type=int, default=3000)
     ap.add_argument("--swarm-tag", default="", help="file names swarm<TAG>_N4_A.png ...")
@@ -89,7 +93,7 @@ def main(argv=None) -> None:
     if a.shore:
         shore(a.shore, a.img, a.shore_steps, a.shore_tag)
     if a.beach:
-        beach(a.beach, a.img, a.beach_steps, a.beach_scenario, a.beach_tag)
+        beach(a.beach, a.img, a.beach_steps, a.beach_scenario, a.beach_tag, a.beach_zero)
     if a.swarm:
         swarm(a.swarm, a.img, a.swarm_steps, a.swarm_tag, a.swarm_zeroed)
 

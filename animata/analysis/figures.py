@@ -168,8 +168,8 @@ def spine_figure(traj, path: Path, title: str = "", seconds: float = 4.0, skip_s
 def medium_wave_figure(entries: list[tuple[str, object]], path: Path, title: str = "", zoom_s: float = 2.0) -> Path:
     """The body wave through the media: per entry (label, trajectory) one row. On the left, creature 0's
     lateral spine hinges, head (top) to tail, over the whole episode, each about its 1-s running
-    mean, as colour, with the head's true medium (S_P) as a band above it (blue under water, tan on
-    land). On the right, `zoom_s` seconds from the middle of the longest stretch on land and in
+    mean, as colour, with its true medium as a band above it (blue under water, tan on land: the
+    head's S_P, or the body's share where the mix reads it, gait.in_water). On the right, `zoom_s` seconds from the middle of the longest stretch on land and in
     water: a travelling wave is a set of slanted stripes, a standing wave vertical ones."""
     from matplotlib.colors import ListedColormap
     from animata.analysis.gait import _segments, _spine_lateral, in_water

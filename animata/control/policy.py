@@ -108,7 +108,7 @@ class Policy:
         self.last_outputs = out
         g, b, o = self.layout.cpg_parameters(out, self.cfg.cpg)
         if self.layout.phase:
-            if self.layout.medium:  # cpg.medium_synapses: the sensors' S_P picks land or water synapses
+            if self.layout.medium:  # cpg.medium_synapses: S_P (the sensors' or the body's) picks the set
                 motor = self.medium_mix(motor, reading, medium)
             shift = self.layout.phase_shift(out, self.cfg.cpg)
             if shift is not None:  # the ANN moves each quadrature synapse s_i (cpg.phase_modulation)

@@ -65,6 +65,8 @@ class Policy:
         c = cfg.cpg
         self.cpg = CPG(rows, world.n_dof, c.a, c.tr, c.ta, c.inhibitors, world.dt, c.dt_substeps, c.output_scale)
         self.x0 = start_state(world.n_dof)
+        # the phase synapses' mix reads the body's share in water, not the sensors' S_P
+        self.reads_body = self.layout.medium and cfg.sensors.medium_sensing == "body"
         self.last_outputs: np.ndarray | None = None  # the ANN outputs of the last act()
 
     def controllers(self, genomes: np.ndarray, row_ind: np.ndarray) -> tuple[list[np.ndarray], np.ndarray]:

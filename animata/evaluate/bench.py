@@ -215,7 +215,7 @@ def _naive_episode(task) -> tuple[float, float]:
                                  cfg.ann.negative_light_input)
         angle, omega = d.qpos[w.dof_qpos[0]], d.qvel[w.dof_qvel[0]]
         medium = None
-        if policy.layout.medium and cfg.sensors.medium_sensing == "body":
+        if policy.reads_body:
             medium = body_medium(d.xpos[w.creature_bodies[0]], water, cfg.sensors.pressure_threshold)[None]
         d.ctrl[act] = policy.act(weights, motor, reading[None], angle[None], omega[None], medium=medium)[0]
         if water is not None or air is not None:

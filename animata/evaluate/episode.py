@@ -153,7 +153,6 @@ class Simulator:
         self._other_roots = np.array([[world.root_body[j] for j in range(n) if j != k] for k in range(n)],
                                      dtype=np.int64).reshape(n, max(n - 1, 0))
         self.policy = Policy(world, cfg, self.rows)
-        self.body_medium = cfg.sensors.medium_sensing == "body"
         self.layout, self.cpg = self.policy.layout, self.policy.cpg
 
     @property
@@ -208,7 +207,7 @@ class Simulator:
     def medium(self, part: Part | None = None) -> np.ndarray | None:
         """(rows,) the share of each creature's bodies in water, where the phase synapses' mix reads
         the medium along the body (sensors.medium_sensing = body); None where it reads the sensors."""
-        if not (self.layout.medium and self.body_medium):
+        if not self.policy.reads_body:
             return None
         p = self._part(part)
         pos = self.xpos[p.sims][:, self.world.creature_bodies]  # (n, ncre, nb, 3)

@@ -117,7 +117,7 @@ def simulate_genome(world: World, cfg, genome: np.ndarray, pattern: int, steps: 
                  "L": float(res.L.sum()),
                  # any MuJoCo warning, or a genome that is not finite (NaN weights): never a valid replay
                  "unstable": bool(res.unstable[0]) or not bool(np.isfinite(np.asarray(genome, float)).all())})
-    if sim.layout.medium and cfg.sensors.medium_sensing == "body" and sim.water is not None:
+    if sim.policy.reads_body and sim.water is not None:
         # the depth below which a body reads "water" for the phase synapses' mix (eq. 3's threshold)
         info["medium_body_depth_m"] = cfg.sensors.pressure_threshold / (sim.water.density * sim.water.gravity)
     return rec.trajectory(lights, info), res

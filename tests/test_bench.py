@@ -6,7 +6,7 @@ import sys
 
 import pytest
 
-from animata.evaluate.bench import run_bench
+from animata.evaluate.bench import run_bench, run_estimate
 
 KEYS = ("raw_steps_per_s", "closed_loop_steps_per_s", "ratio_closed_to_raw", "naive_steps_per_s",
         "speedup_vs_naive", "paper_generation_s", "closed_loop_no_overlap_steps_per_s", "overlap_speedup",
@@ -69,3 +69,35 @@ def test_bench_refuses_an_unknown_scenario():
     p = subprocess.run([sys.executable, "-m", "animata", "bench", "--scenario", "nowhere"],
                        capture_output=True, text=True, timeout=120)
     assert p.returncode == 2 and "nowhere" in p.stderr and len(p.stderr.strip().splitlines()) == 1
+
+
+def test_run_estimate_is_the_run_size_over_the_rate():
+    est = run_estimate(6000.0, population=100, patterns=4, episode_steps=3000, generations=50)
+    assert est["generation_s"] == pytest.approx(100 * 4 * 3000 / 6000.0) == pytest.approx(200.0)
+    assert est["run_s"] == pytest.approx(50 * 200.0)
+
+
+def test_bench_estimates_a_run_at_its_measured_rate():
+    """--generations: the run of that size at the closed loop's own rate (swarm: per world)."""
+    res = run_bench("swarm", population=2, steps=5, threads=[1], repeat=1, naive_sims=2,
+                    generations=7, episode_steps=40)
+    est, s = res["run_estimate"], res["setup"]
+    assert (est["population"], est["patterns"], est["episode_steps"], est["generations"]) == (2, s["patterns"], 40, 7)
+    assert est["generation_s"] == pytest.approx(2 * s["patterns"] * 40 / res["closed_loop_steps_per_s"])
+    assert est["run_s"] == pytest.approx(7 * est["generation_s"])
+    assert run_bench("ground", population=2, steps=3, threads=[1], repeat=1, naive_sims=2)["run_estimate"] is None
+    p = subprocess.run([sys.executable, "-m", "animata", "bench", "--population", "2", "--steps", "4", "--threads", "1",
+                        "--repeat", "1", "--naive-sims", "2", "--generations", "3", "--episode-steps", "120"],
+                       capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0, p.stderr
+    line = [ln for ln in p.stdout.splitlines() if "this run" in ln]
+    assert len(line) == 1 and "2 x 4 patterns x 120 steps" in line[0] and "3 generations ~" in line[0]
+
+
+@pytest.mark.parametrize("argv, named", [(["--generations", "0"], "--generations"),
+                                         (["--episode-steps", "100"], "--episode-steps"),
+                                         (["--generations", "2", "--episode-steps", "-5"], "--episode-steps"),
+                                         (["--generations", "2", "--engine", "warp"], "--generations")])
+def test_bench_refuses_a_bad_estimate(argv, named):
+    p = subprocess.run([sys.executable, "-m", "animata", "bench", *argv], capture_output=True, text=True, timeout=120)
+    assert p.returncode == 2 and named in p.stderr and len(p.stderr.strip().splitlines()) == 1, p.stderr

@@ -35,6 +35,10 @@ def add_parser(sub) -> None:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
                    help="any config key, as for evolve (e.g. --set episode.substeps=2); repeatable")
+    p.add_argument("--generations", type=int, default=None, metavar="G",
+                   help="also estimate the wall time of G generations of --population at this rate")
+    p.add_argument("--episode-steps", type=int, default=None, metavar="S",
+                   help="with --generations: control steps per episode of that run (default: --steps)")
     p.add_argument("--engine", choices=["local", "warp"], default="local",
                    help="local: MuJoCo's C engine (default); warp: the MuJoCo Warp engine, beside the C engine")
     p.add_argument("--device", default="", help="with --engine warp: cuda:0, cuda:N or cpu (default: a GPU if any)")
@@ -51,6 +55,11 @@ def run(args) -> int:
     for name in ("population", "steps", "repeat"):
         if getattr(args, name) < 1:
             raise UserError(f"--{name} must be >= 1")
+    for name in ("generations", "episode_steps"):
+        if getattr(args, name) is not None and getattr(args, name) < 1:
+            raise UserError(f"--{name.replace('_', '-')} must be >= 1")
+    if args.episode_steps is not None and args.generations is None:
+        raise UserError("--episode-steps needs --generations")
     if args.population < 2:
         raise UserError("--population must be >= 2")
     threads = _positive_ints(args.threads, "--threads") if args.threads else None
@@ -59,10 +68,12 @@ def run(args) -> int:
     from animata.evaluate.bench import bench_config, format_text, run_bench
     bench_config(args.scenario, args.population, args.steps, args.seed, overrides)  # bad key: one line
     if args.engine == "warp":
+        if args.generations is not None:
+            raise UserError("--generations estimates the local engine's run; leave it out with --engine warp")
         return _run_warp(args, overrides)
     res = run_bench(args.scenario, args.population, args.steps, threads, args.repeat, args.naive_sims,
                     args.seed, log=None if args.json else (lambda s: print(s, file=sys.stderr)),
-                    overrides=overrides)
+                    overrides=overrides, generations=args.generations, episode_steps=args.episode_steps)
     print(json.dumps(res, indent=2) if args.json else format_text(res))
     return 0
 

@@ -247,9 +247,21 @@ def naive_steps_per_s(cfg: Config, genomes: np.ndarray, patterns: list[int], ste
 
 
 # -- the whole bench ----------------------------------------------------------------------------
+def run_estimate(steps_per_s: float, population: int, patterns: int, episode_steps: int,
+                 generations: int) -> dict:
+    """What a run of this size costs at a measured closed-loop rate: every individual plays every
+    pattern for episode_steps control periods, each generation (the GA's own time is negligible)."""
+    generation_s = population * patterns * episode_steps / steps_per_s
+    return {"population": population, "patterns": patterns, "episode_steps": episode_steps,
+            "generations": generations, "generation_s": generation_s, "run_s": generation_s * generations}
+
+
 def run_bench(scenario: str = "ground", population: int = 50, steps: int = 200,
               threads: list[int] | None = None, repeat: int = 2, naive_sims: int | None = None,
-              seed: int = 0, log=None, overrides: dict | None = None) -> dict:
+              seed: int = 0, log=None, overrides: dict | None = None,
+              generations: int | None = None, episode_steps: int | None = None) -> dict:
+    """generations: also estimate a run of that many generations of this population, with
+    episodes of episode_steps control periods (default: steps)."""
     from animata.evaluate.episode import Simulator
     say = log or (lambda s: None)
     threads = sorted(set(threads or [1, os.cpu_count() or 1]))
@@ -313,6 +325,8 @@ def run_bench(scenario: str = "ground", population: int = 50, steps: int = 200,
         "thread_scaling": scaling,
         "thread_speedup": scaling[str(main)] / scaling[str(min(threads))],
         "paper_generation_s": PAPER_STEPS_PER_GENERATION / closed,
+        "run_estimate": (run_estimate(closed, population, len(patterns), episode_steps or steps, generations)
+                         if generations else None),
         "closed_loop_no_overlap_steps_per_s": best["sequential"],
         "overlap_speedup": closed / best["sequential"],
         "cpu_us_per_step": {"raw": 1e6 * cpu["raw"], "closed_loop": 1e6 * cpu[f"closed/{main}"],
@@ -334,6 +348,12 @@ def run_bench(scenario: str = "ground", population: int = 50, steps: int = 200,
                   "load_average_start_end": [load0, load1]},
     }
     return res
+
+
+def _hours(seconds: float) -> str:
+    """3725 -> '1 h 02 min'"""
+    m = int(round(seconds / 60))
+    return f"{m // 60} h {m % 60:02d} min"
 
 
 def format_text(res: dict) -> str:
@@ -366,6 +386,11 @@ def format_text(res: dict) -> str:
                  + f" us; nefc {st['nefc_mean']:.1f}, contacts {st['contacts_mean']:.1f}, "
                  f"solver iterations {st['solver_iterations_mean']:.1f}")
     lines.append(f"  one paper generation (200 x 4 x 3000 steps) ~ {res['paper_generation_s']:.0f} s")
+    est = res.get("run_estimate")
+    if est:
+        lines.append(f"  this run ({est['population']} x {est['patterns']} patterns x {est['episode_steps']} steps"
+                     f" per generation) ~ {est['generation_s']:.0f} s a generation, {est['generations']}"
+                     f" generations ~ {_hours(est['run_s'])}")
     lines.append(f"  raw replay reproduces the closed loop: {res['raw_replays_closed_loop']}; "
                  f"results identical across threads/overlap: {res['results_identical_across_threads_and_overlap']}")
     return "\n".join(lines)

@@ -96,8 +96,7 @@ def test_bench_estimates_a_run_at_its_measured_rate():
 
 @pytest.mark.parametrize("argv, named", [(["--generations", "0"], "--generations"),
                                          (["--episode-steps", "100"], "--episode-steps"),
-                                         (["--generations", "2", "--episode-steps", "-5"], "--episode-steps"),
-                                         (["--generations", "2", "--engine", "warp"], "--generations")])
+                                         (["--generations", "2", "--episode-steps", "-5"], "--episode-steps")])
 def test_bench_refuses_a_bad_estimate(argv, named):
     p = subprocess.run([sys.executable, "-m", "animata", "bench", *argv], capture_output=True, text=True, timeout=120)
     assert p.returncode == 2 and named in p.stderr and len(p.stderr.strip().splitlines()) == 1, p.stderr

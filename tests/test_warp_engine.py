@@ -214,7 +214,10 @@ def test_without_mujoco_warp_the_engine_says_how_to_install_it(tmp_path):
 def test_bench_reports_speed_scaling_and_agreement(warp_cache):
     from animata.evaluate.warp.bench import run_warp_bench
     res = run_warp_bench("ground", population=4, steps=20, device="cpu", repeat=1, scaling=[2, 4], scaling_steps=3,
-                         naive_sims=2)
+                         naive_sims=2, generations=5, episode_steps=60)
+    est = res["run_estimate"]  # the run priced at the Warp closed loop's rate, as the C bench does
+    assert est["generation_s"] == pytest.approx(4 * res["setup"]["patterns"] * 60 / res["closed_loop_steps_per_s"])
+    assert est["run_s"] == pytest.approx(5 * est["generation_s"])
     for key in ("raw_steps_per_s", "closed_loop_steps_per_s", "naive_steps_per_s", "c_engine_steps_per_s",
                 "paper_generation_s"):
         assert res[key] > 0, key

@@ -68,8 +68,6 @@ def run(args) -> int:
     from animata.evaluate.bench import bench_config, format_text, run_bench
     bench_config(args.scenario, args.population, args.steps, args.seed, overrides)  # bad key: one line
     if args.engine == "warp":
-        if args.generations is not None:
-            raise UserError("--generations estimates the local engine's run; leave it out with --engine warp")
         return _run_warp(args, overrides)
     res = run_bench(args.scenario, args.population, args.steps, threads, args.repeat, args.naive_sims,
                     args.seed, log=None if args.json else (lambda s: print(s, file=sys.stderr)),
@@ -89,6 +87,7 @@ def _run_warp(args, overrides: dict) -> int:
     from animata.evaluate.warp.bench import format_text, run_warp_bench
     res = run_warp_bench(args.scenario, args.population, args.steps, args.device, args.repeat, pops,
                          args.scaling_steps, args.naive_sims, args.seed,
-                         log=None if args.json else (lambda s: print(s, file=sys.stderr)), overrides=overrides)
+                         log=None if args.json else (lambda s: print(s, file=sys.stderr)), overrides=overrides,
+                         generations=args.generations, episode_steps=args.episode_steps)
     print(json.dumps(res, indent=2) if args.json else format_text(res))
     return 0

@@ -356,6 +356,13 @@ def _hours(seconds: float) -> str:
     return f"{m // 60} h {m % 60:02d} min"
 
 
+def estimate_line(est: dict) -> str:
+    """The text line of a run_estimate, for both engines' benches."""
+    return (f"  this run ({est['population']} x {est['patterns']} patterns x {est['episode_steps']} steps"
+            f" per generation) ~ {est['generation_s']:.0f} s a generation, {est['generations']}"
+            f" generations ~ {_hours(est['run_s'])}")
+
+
 def format_text(res: dict) -> str:
     s = res["setup"]
     lines = [f"animata bench: scenario {s['scenario']}, physics {s.get('physics', 'standard')}, "
@@ -386,11 +393,8 @@ def format_text(res: dict) -> str:
                  + f" us; nefc {st['nefc_mean']:.1f}, contacts {st['contacts_mean']:.1f}, "
                  f"solver iterations {st['solver_iterations_mean']:.1f}")
     lines.append(f"  one paper generation (200 x 4 x 3000 steps) ~ {res['paper_generation_s']:.0f} s")
-    est = res.get("run_estimate")
-    if est:
-        lines.append(f"  this run ({est['population']} x {est['patterns']} patterns x {est['episode_steps']} steps"
-                     f" per generation) ~ {est['generation_s']:.0f} s a generation, {est['generations']}"
-                     f" generations ~ {_hours(est['run_s'])}")
+    if res.get("run_estimate"):
+        lines.append(estimate_line(res["run_estimate"]))
     lines.append(f"  raw replay reproduces the closed loop: {res['raw_replays_closed_loop']}; "
                  f"results identical across threads/overlap: {res['results_identical_across_threads_and_overlap']}")
     return "\n".join(lines)

@@ -25,8 +25,8 @@ import time
 
 import numpy as np
 
-from animata.evaluate.bench import (PAPER_STEPS_PER_GENERATION, bench_config, bench_setup, genomes_for,
-                                    naive_steps_per_s)
+from animata.evaluate.bench import (PAPER_STEPS_PER_GENERATION, bench_config, bench_setup, estimate_line, genomes_for,
+                                    naive_steps_per_s, run_estimate)
 
 
 def spearman(a: np.ndarray, b: np.ndarray) -> float:
@@ -47,7 +47,10 @@ def _timed(fn) -> tuple[float, float]:
 
 def run_warp_bench(scenario: str = "ground", population: int = 50, steps: int = 200, device: str = "",
                    repeat: int = 2, scaling: list[int] | None = None, scaling_steps: int = 20,
-                   naive_sims: int | None = None, seed: int = 0, log=None, overrides: dict | None = None) -> dict:
+                   naive_sims: int | None = None, seed: int = 0, log=None, overrides: dict | None = None,
+                   generations: int | None = None, episode_steps: int | None = None) -> dict:
+    """generations (and episode_steps): also price a run of that size at the Warp closed loop's rate,
+    as the C bench does."""
     from animata.evaluate.episode import Simulator
     from animata.evaluate.warp.engine import WarpSimulator, init_warp, resolve_device
     say = log or (lambda s: None)
@@ -118,6 +121,8 @@ def run_warp_bench(scenario: str = "ground", population: int = 50, steps: int = 
         "worlds_per_s": worlds,
         "paper_generation_s": PAPER_STEPS_PER_GENERATION / paper_rate,
         "paper_run_100_generations_min": 100 * PAPER_STEPS_PER_GENERATION / paper_rate / 60,
+        "run_estimate": (run_estimate(closed, population, len(patterns), episode_steps or steps, generations)
+                         if generations else None),
         "closed_loop_no_overlap_steps_per_s": None,  # the C engine's pipeline; nothing to overlap on a device
         "overlap_speedup": None,
         "cpu_us_per_step": {"raw": 1e6 * cpu["raw"] / (nsim * steps), "closed_loop": 1e6 * cpu["closed"] / (nsim * steps),
@@ -177,6 +182,8 @@ def format_text(res: dict) -> str:
     lines.append("  worlds/s by population: " + ", ".join(f"{k} ind: {v:,.0f}" for k, v in res["worlds_per_s"].items()))
     lines.append(f"  one paper generation (200 x 4 x 3000 steps) ~ {res['paper_generation_s']:.1f} s; "
                  f"100 generations ~ {res['paper_run_100_generations_min']:.1f} min")
+    if res.get("run_estimate"):
+        lines.append(estimate_line(res["run_estimate"]))
     lines.append(f"  agreement with the C engine over {a['genomes']} genomes: fitness rel. diff max "
                  f"{a['fitness_max_rel_diff']:.3g}, median {a['fitness_median_rel_diff']:.3g}, rank correlation "
                  f"{a['fitness_spearman']:.3f}; unstable warp {a['unstable_warp']} / C {a['unstable_c']}; "

@@ -248,9 +248,12 @@ def naive_steps_per_s(cfg: Config, genomes: np.ndarray, patterns: list[int], ste
 
 # -- the whole bench ----------------------------------------------------------------------------
 def run_estimate(steps_per_s: float, population: int, patterns: int, episode_steps: int,
-                 generations: int) -> dict:
+                 generations: int | None) -> dict | None:
     """What a run of this size costs at a measured closed-loop rate: every individual plays every
-    pattern for episode_steps control periods, each generation (the GA's own time is negligible)."""
+    pattern for episode_steps control periods, each generation (the GA's own time is negligible).
+    None where no run is to be priced (generations None)."""
+    if not generations:
+        return None
     generation_s = population * patterns * episode_steps / steps_per_s
     return {"population": population, "patterns": patterns, "episode_steps": episode_steps,
             "generations": generations, "generation_s": generation_s, "run_s": generation_s * generations}
@@ -325,8 +328,7 @@ def run_bench(scenario: str = "ground", population: int = 50, steps: int = 200,
         "thread_scaling": scaling,
         "thread_speedup": scaling[str(main)] / scaling[str(min(threads))],
         "paper_generation_s": PAPER_STEPS_PER_GENERATION / closed,
-        "run_estimate": (run_estimate(closed, population, len(patterns), episode_steps or steps, generations)
-                         if generations else None),
+        "run_estimate": run_estimate(closed, population, len(patterns), episode_steps or steps, generations),
         "closed_loop_no_overlap_steps_per_s": best["sequential"],
         "overlap_speedup": closed / best["sequential"],
         "cpu_us_per_step": {"raw": 1e6 * cpu["raw"], "closed_loop": 1e6 * cpu[f"closed/{main}"],

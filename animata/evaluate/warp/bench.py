@@ -25,8 +25,8 @@ import time
 
 import numpy as np
 
-from animata.evaluate.bench import (PAPER_STEPS_PER_GENERATION, bench_config, bench_setup, estimate_line, genomes_for,
-                                    naive_steps_per_s, run_estimate)
+from animata.evaluate.bench import (PAPER_STEPS_PER_GENERATION, bench_config, bench_setup, estimate_line,
+                                    genomes_for, naive_steps_per_s, run_estimate)
 
 
 def spearman(a: np.ndarray, b: np.ndarray) -> float:
@@ -121,8 +121,7 @@ def run_warp_bench(scenario: str = "ground", population: int = 50, steps: int = 
         "worlds_per_s": worlds,
         "paper_generation_s": PAPER_STEPS_PER_GENERATION / paper_rate,
         "paper_run_100_generations_min": 100 * PAPER_STEPS_PER_GENERATION / paper_rate / 60,
-        "run_estimate": (run_estimate(closed, population, len(patterns), episode_steps or steps, generations)
-                         if generations else None),
+        "run_estimate": run_estimate(closed, population, len(patterns), episode_steps or steps, generations),
         "closed_loop_no_overlap_steps_per_s": None,  # the C engine's pipeline; nothing to overlap on a device
         "overlap_speedup": None,
         "cpu_us_per_step": {"raw": 1e6 * cpu["raw"] / (nsim * steps), "closed_loop": 1e6 * cpu["closed"] / (nsim * steps),

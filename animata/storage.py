@@ -16,6 +16,8 @@ import hashlib
 import io
 import json
 import os
+import re
+import stat
 import tempfile
 from pathlib import Path
 
@@ -46,10 +48,100 @@ def _fsync_dir(d: Path) -> None:
         os.close(dfd)
 
 
+def _tmp_prefix(path: Path) -> str:
+    # the writer's pid in the name: a temporary file whose writer is dead is stale (remove_stale_temps)
+    return f".{path.name}.{os.getpid()}."
+
+
+# .NAME.PID.XXXXXXXX.tmp[.suffix] (ours) and .NAME.XXXXXXXX.tmp[.suffix] (older versions'); .old: atomic_dir's
+_TMP_RE = re.compile(r"^\.(?P<name>.+?)\.(?:(?P<pid>\d+)\.)?[a-z0-9_]{8}\.(?:tmp|old)(?:\..+)?$")
+
+
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except OSError:  # EPERM: alive, someone else's
+        return True
+    return True
+
+
+def remove_stale_temps(folder: Path, names=None, owned: bool = False) -> list[Path]:
+    """Remove the temporary files (and folders) that a killed writer left in `folder` for the targets
+    `names` (all targets when None): those whose writer's pid is dead, and, with `owned` (the caller
+    holds the folder's run lock, so no other writer can be at work there), those without a pid that
+    older versions wrote. Returns what was removed; never raises."""
+    import shutil
+    removed = []
+    try:
+        entries = list(os.scandir(folder))
+    except OSError:
+        return removed
+    for e in entries:
+        m = _TMP_RE.match(e.name)
+        if not m or (names is not None and m.group("name") not in names):
+            continue
+        pid = m.group("pid")
+        if pid is None and not owned:
+            continue
+        if pid is not None and (int(pid) == os.getpid() or _pid_alive(int(pid))):
+            continue
+        try:
+            if e.is_dir(follow_symlinks=False):
+                shutil.rmtree(e.path)
+            else:
+                os.unlink(e.path)
+            removed.append(Path(e.path))
+        except OSError:
+            pass
+    return removed
+
+
+# a config, scenario or creature file is a few KB; anything far larger is not one (and /dev/zero never ends)
+MAX_INPUT_BYTES = 16 * 2**20
+
+
+def read_input(path: str | Path, what: str = "file", limit: int = MAX_INPUT_BYTES) -> str:
+    """The UTF-8 text of a file the user names (a leading byte-order mark dropped), or UserError in
+    one line: missing, not a regular file (a device, a FIFO, a folder), over `limit` bytes, not UTF-8.
+    Opened without blocking (a FIFO with no writer) and read at most limit + 1 bytes."""
+    p = Path(path)
+    try:
+        fd = os.open(p, os.O_RDONLY | os.O_NONBLOCK | os.O_CLOEXEC)
+    except OSError as e:
+        raise UserError(f"cannot read {what} {p}: {e.strerror}") from None
+    try:
+        st = os.fstat(fd)
+        if not stat.S_ISREG(st.st_mode):
+            kind = ("a folder" if stat.S_ISDIR(st.st_mode) else "a character device" if stat.S_ISCHR(st.st_mode)
+                    else "a block device" if stat.S_ISBLK(st.st_mode) else "a FIFO" if stat.S_ISFIFO(st.st_mode)
+                    else "a socket" if stat.S_ISSOCK(st.st_mode) else "not a file")
+            raise UserError(f"{what} {p} is not a regular file ({kind})")
+        if st.st_size > limit:
+            raise UserError(f"{what} {p} is {st.st_size} bytes, over the {limit // 2**20} MiB an input file may hold")
+        os.set_blocking(fd, True)
+        chunks, size = [], 0
+        while size <= limit and (chunk := os.read(fd, min(1 << 20, limit + 1 - size))):
+            chunks.append(chunk)
+            size += len(chunk)
+    except OSError as e:
+        raise UserError(f"cannot read {what} {p}: {e.strerror}") from None
+    finally:
+        os.close(fd)
+    raw = b"".join(chunks)
+    if len(raw) > limit:  # grew while being read
+        raise UserError(f"{what} {p} is over the {limit // 2**20} MiB an input file may hold")
+    try:
+        return raw.decode("utf-8-sig")  # a BOM (some editors write one) is not part of the text
+    except UnicodeDecodeError as e:
+        raise UserError(f"{what} {p} is not UTF-8 text (byte {e.start})") from None
+
+
 def atomic_write(path: Path, data: bytes) -> None:
     """Write `data` to `path` so that readers only ever see the old or the whole new content."""
     path = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    fd, tmp = tempfile.mkstemp(prefix=_tmp_prefix(path), suffix=".tmp", dir=path.parent)
     try:
         os.fchmod(fd, _MODE)
         with os.fdopen(fd, "wb") as f:
@@ -75,7 +167,7 @@ def atomic_path(path: Path):
     fsync it and rename it over `path`; on any exception (Ctrl-C included) remove it, so the old
     `path` stays as it was."""
     path = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp" + path.suffix, dir=path.parent)
+    fd, tmp = tempfile.mkstemp(prefix=_tmp_prefix(path), suffix=".tmp" + path.suffix, dir=path.parent)
     tmp = Path(tmp)
     try:
         os.fchmod(fd, _MODE)
@@ -98,12 +190,12 @@ def atomic_dir(path: Path):
     import shutil
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent))
+    tmp = Path(tempfile.mkdtemp(prefix=_tmp_prefix(path), suffix=".tmp", dir=path.parent))
     try:
         yield tmp
         old = None
         if path.exists():
-            old = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".old", dir=path.parent))
+            old = Path(tempfile.mkdtemp(prefix=_tmp_prefix(path), suffix=".old", dir=path.parent))
             os.replace(path, old / path.name)
         os.replace(tmp, path)
         if old is not None:

@@ -1,11 +1,11 @@
-"""Re-score stored runs' best genomes under eq. (11) summed over windows (episode.propulsion_window):
+"""Re-score stored runs' best genomes under eq. (11) summed over windows (fitness.propulsion_window):
 
     python examples/propulsion_window.py runs/swarm-s0 runs/swarm-s1 runs/swarm-s2
     python examples/propulsion_window.py --horizontal runs/shore-b-s0   # also eq. (11) in the ground plane
 
 Each genome is replayed in its own scenario at its own episode length, once per window length;
 W = 0 is the literal per-period sum, so its fitness equals the run's (docs/paper.md, "Circling on
-the spot"). With --horizontal each window is scored again with episode.propulsion_plane =
+the spot"). With --horizontal each window is scored again with fitness.propulsion_plane =
 "horizontal" (docs/paper.md, "Bobbing on the spot")."""
 import json
 import sys
@@ -30,11 +30,11 @@ def main(runs: list[str], horizontal: bool = False) -> None:
         patterns = list(range(len(w.scenario.patterns)))
         sim = Simulator(w, cfg, len(patterns), nthread=1)
         cells = []
-        for plane in ("3d", "horizontal") if horizontal else (cfg.episode.propulsion_plane,):
-            cfg.episode.propulsion_plane = plane
+        for plane in ("3d", "horizontal") if horizontal else (cfg.fitness.propulsion_plane,):
+            cfg.fitness.propulsion_plane = plane
             tag = f" {plane}" if horizontal else ""
             for win in WINDOWS_S:
-                cfg.episode.propulsion_window = win
+                cfg.fitness.propulsion_window = win
                 r = sim.run(genome, patterns, cfg.episode.steps)
                 cells.append(f"W={win:g} s{tag}: f {r.fitness[0]:.3g}, V {r.V.sum():.0f}, L {r.L.sum():.0f}")
         print(f"{run.name}: " + " | ".join(cells), flush=True)

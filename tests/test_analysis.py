@@ -179,6 +179,7 @@ def tiny_swarm_run(tmp_path_factory):
     return out
 
 
+@pytest.mark.slow
 def test_replay_variant_reproduces_the_fitness_and_variants_change_only_what_they_say(tiny_swarm_run):
     import json
     from animata.analysis.variants import replay_variant
@@ -195,6 +196,7 @@ def test_replay_variant_reproduces_the_fitness_and_variants_change_only_what_the
     assert tg.meta["scenario"] == "ground" and tg.meta["trained_in"] == "swarm" and w.n_creatures == 1
 
 
+@pytest.mark.slow
 def test_analyze_cli_json_and_text(tiny_swarm_run, capsys):
     import json
     from animata.cli.main import main

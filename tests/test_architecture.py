@@ -17,15 +17,15 @@ PACKAGE = Path(__file__).resolve().parent.parent / "animata"
 # bottom to top: a unit is a subpackage of animata (its folder) or a top-level module
 LAYERS = [
     {"errors"},
-    {"config", "storage", "trajectory", "progress"},
+    {"config", "config_docs", "storage", "trajectory", "progress", "quaternion"},
     {"creature", "sensors", "fitness"},  # the equations and the body
     {"world"},  # scenarios -> compiled worlds, fluids
     {"control"},  # genome -> controller, the policy step
     {"evaluate", "evolve"},  # simulations of a population; the optimizers
-    {"run"},  # the generations loop and its run directory
-    {"analysis"},  # measurements of stored runs
+    {"run", "api"},  # the generations loop and its run directory; the same pieces in memory
+    {"analysis"},  # measurements of stored runs, and studies over several (compare)
     {"render"},  # products of stored runs
-    {"compare"},  # studies over several runs
+    {"study", "zoo"},  # studies over several runs; the shipped results
     {"cli", "__main__"},  # commands: argparse and printing
 ]
 LAYER = {unit: i for i, units in enumerate(LAYERS) for unit in units}
@@ -83,7 +83,7 @@ def test_no_import_points_upward():
     assert not upward, "imports pointing upward:\n" + "\n".join(upward)
 
 
-@pytest.mark.parametrize("top", ["cli", "run", "compare"])
+@pytest.mark.parametrize("top", ["cli", "run", "render"])
 def test_the_check_sees_an_upward_import(top):
     """The parser finds lazy imports inside functions, `from animata import x` and relative ones."""
     source = f"import numpy\ndef f():\n    from animata import {top}\n    from ..{top} import x\n"

@@ -18,6 +18,8 @@ from pathlib import Path
 
 import pytest
 
+pytestmark = pytest.mark.slow
+
 ROOT = Path(__file__).resolve().parents[1]
 ANIMATA = [sys.executable, "-m", "animata"]
 SNAKE = ROOT / "examples" / "creatures" / "snake.xml"
@@ -129,6 +131,7 @@ def cases(t: Path, run: Path) -> list[tuple[str, list, str]]:
         ("light gain out of range", [*ev, "--set", "ann.light_gain=0", *force], "ann.light_gain must be in (0, 100]"),
         ("posture offset out of range", [*ev, "--set", "cpg.posture=-1", *force], "cpg.posture must be in [0, 5]"),
         ("unknown integrator", [*ev, "--config", f["bad_integrator.toml"], *force], "episode.integrator must be"),
+        ("retired option", [*ev, "--set", "ann.light_skip=true", *force], "ann.light_skip = true was retired"),
         ("non-integer option", [*ev, "--population", "many", *force], "invalid int value: 'many'"),
         ("brightness outside [-1, 1] in a scenario", ["evolve", f["bright_scenario.toml"], *SMALL, *force],
          "must be in [-1, 1], got 2.0"),

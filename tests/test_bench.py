@@ -46,6 +46,7 @@ def test_bench_reports_every_figure(scenario):
     assert res["setup"]["scenario"] == scenario
 
 
+@pytest.mark.slow
 def test_bench_command_prints_json():
     p = subprocess.run([sys.executable, "-m", "animata", "bench", "--population", "2", "--steps", "5",
                         "--threads", "1,2", "--repeat", "1", "--naive-sims", "2", "--json"],
@@ -54,6 +55,7 @@ def test_bench_command_prints_json():
     _check(json.loads(p.stdout), [1, 2])
 
 
+@pytest.mark.slow
 def test_bench_takes_config_keys_and_names_the_physics():
     """--set reaches the world: the fast setting halves the physics steps per control period."""
     res = run_bench("ground", population=2, steps=4, threads=[1], repeat=1, naive_sims=2,
@@ -65,6 +67,7 @@ def test_bench_takes_config_keys_and_names_the_physics():
     assert p.returncode == 2 and "episode.physics" in p.stderr and len(p.stderr.strip().splitlines()) == 1
 
 
+@pytest.mark.slow
 def test_bench_refuses_an_unknown_scenario():
     p = subprocess.run([sys.executable, "-m", "animata", "bench", "--scenario", "nowhere"],
                        capture_output=True, text=True, timeout=120)
@@ -77,6 +80,7 @@ def test_run_estimate_is_the_run_size_over_the_rate():
     assert est["run_s"] == pytest.approx(50 * 200.0)
 
 
+@pytest.mark.slow
 def test_bench_estimates_a_run_at_its_measured_rate():
     """--generations: the run of that size at the closed loop's own rate (swarm: per world)."""
     res = run_bench("swarm", population=2, steps=5, threads=[1], repeat=1, naive_sims=2,
@@ -94,6 +98,7 @@ def test_bench_estimates_a_run_at_its_measured_rate():
     assert len(line) == 1 and "2 x 4 patterns x 120 steps" in line[0] and "3 generations ~" in line[0]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("argv, named", [(["--generations", "0"], "--generations"),
                                          (["--episode-steps", "100"], "--episode-steps"),
                                          (["--generations", "2", "--episode-steps", "-5"], "--episode-steps")])

@@ -13,7 +13,7 @@ import pytest
 
 from run_fixture import tiny_run
 
-pytestmark = pytest.mark.xdist_group("blender")
+pytestmark = [pytest.mark.xdist_group("blender"), pytest.mark.blender]
 
 
 @pytest.fixture(scope="module")
@@ -58,6 +58,12 @@ def test_blender_imports_the_glb_with_the_whole_episode_at_60_fps(run):
     img = np.asarray(Image.open(out / "blender.png").convert("RGB"), float)
     assert img.shape == (480, 640, 3)
     assert img.std(axis=(0, 1)).max() > 5.0
+    # the floor carries a grid (Workbench draws one floor colour, so without it the creature floats): in
+    # the frame's bottom strip, all floor, thin lines darker than the floor between them
+    assert rep["grid"]["lines"] > 10
+    strip = img[-60:].mean(axis=-1)
+    dark = strip < np.median(strip) - 12
+    assert 0.01 < dark.mean() < 0.3, dark.mean()
 
 
 def test_blender_refuses_to_overwrite_without_force(run):

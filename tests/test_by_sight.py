@@ -75,6 +75,7 @@ def _analyze(capsys, run, *flags):
     return json.loads(capsys.readouterr().out)
 
 
+@pytest.mark.slow
 def test_by_sight_on_a_swarm_run_is_the_three_replays_and_the_rule(tiny_runs, capsys):
     run = tiny_runs["swarm"]
     assert main(["analyze", str(run), "--by-sight", "--json", "--steps", "60"]) == 0
@@ -121,6 +122,7 @@ def test_by_sight_on_a_swarm_run_is_the_three_replays_and_the_rule(tiny_runs, ca
         f"{res['patterns_passing']} of 2 patterns pass")
 
 
+@pytest.mark.slow
 def test_by_sight_on_a_lone_creature_is_seeing_against_zeroed(tiny_runs, capsys):
     run = tiny_runs["obstacle"]
     assert main(["analyze", str(run), "--by-sight", "--json"]) == 0
@@ -136,6 +138,7 @@ def test_by_sight_on_a_lone_creature_is_seeing_against_zeroed(tiny_runs, capsys)
     assert not any(r["arrives"] for r in res["rows"]) and res["bar_met"] is False
 
 
+@pytest.mark.slow
 def test_by_sight_refuses_what_it_cannot_answer(tiny_runs, capsys, tmp_path):
     run = tiny_runs["obstacle"]
     assert main(["analyze", str(run), "--by-sight", "--zero-optical"]) == 2

@@ -100,6 +100,7 @@ while True:
 """
 
 
+@pytest.mark.slow
 def test_sigkill_at_random_instants_never_leaves_a_broken_checkpoint(tmp_path):
     """A process saving checkpoints in a loop is SIGKILLed 12 times at random instants: every time,
     what is on disk loads and is one complete checkpoint (its arrays belong to its generation)."""
@@ -121,6 +122,7 @@ def test_sigkill_at_random_instants_never_leaves_a_broken_checkpoint(tmp_path):
     assert len(seen) > 3  # the kills really landed at different points of the loop
 
 
+@pytest.mark.slow
 def test_every_generation_leaves_a_valid_checkpoint(tmp_path):
     from animata.run import evolve
     cfg = config.build("paper", None, {"run": {"seed": 5, "generations": 3, "workers": 1},
@@ -191,6 +193,7 @@ def _measure(scenario: str, pop: int) -> dict:
     return json.loads(r.stdout.strip().splitlines()[-1])
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("scenario", ["ground", "water"])
 def test_memory_estimate_matches_a_real_evaluation(scenario):
     """Memory per extra individual: the estimate's slope is between 0.8 and 6 times the slope of the

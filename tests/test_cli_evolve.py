@@ -5,6 +5,8 @@ import sys
 
 import pytest
 
+pytestmark = pytest.mark.rendering
+
 
 @pytest.mark.xdist_group("render")
 def test_evolve_writes_the_animation_products(tmp_path):

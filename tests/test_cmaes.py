@@ -102,6 +102,7 @@ def test_resume_equals_uninterrupted(via, n_genes):
     assert a.diagonal is b.diagonal is (n_genes > 200)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("n_genes", [8, 250])
 def test_resume_every_generation_over_a_long_run(n_genes):
     # 40 generations span many lazy eigendecompositions (full) and diagonal-decoding updates

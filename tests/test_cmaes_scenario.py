@@ -3,6 +3,9 @@ import csv
 
 from animata import config
 from animata.run import evolve
+import pytest
+
+pytestmark = pytest.mark.slow
 
 
 def test_cmaes_improves_fitness_on_the_ground_within_a_few_generations(tmp_path):

@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from animata import compare
+from animata.analysis import compare
 from animata.cli.main import main
 from animata.errors import UserError
 
@@ -87,6 +87,7 @@ def tiny(tmp_path_factory):
     return out, argv
 
 
+@pytest.mark.slow
 def test_tiny_compare_writes_runs_csv_and_equal_budgets(tiny):
     out, _ = tiny
     for o in ("ga", "cmaes"):
@@ -113,6 +114,7 @@ def test_tiny_compare_writes_runs_csv_and_equal_budgets(tiny):
     assert len(data["runs"]) == 4 and data["threshold"] == pytest.approx(c.threshold)
 
 
+@pytest.mark.slow
 def test_tiny_compare_plot_is_a_real_png(tiny):
     out, _ = tiny
     img = _png_pixels(out / "compare.png")
@@ -123,6 +125,7 @@ def test_tiny_compare_plot_is_a_real_png(tiny):
         assert (np.abs(img - np.array(rgb)).sum(axis=2) < 30).sum() > 50
 
 
+@pytest.mark.slow
 def test_existing_results_are_refused_then_reused(tiny, capsys):
     out, argv = tiny
     with pytest.raises(UserError, match="already holds comparison results"):

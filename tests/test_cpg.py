@@ -28,6 +28,7 @@ def frequency(signal, dt=DT):
     return (len(up) - 1) / ((up[-1] - up[0]) * dt)
 
 
+@pytest.mark.slow
 def test_table3_constants_sustain_an_oscillation_under_60_hz():
     out, y = run_cpg(b=20.0)
     late, mid = out[-600:, 0], out[-1800:-1200, 0]  # last 10 s vs 20-30 s
@@ -46,6 +47,7 @@ def test_the_two_antagonist_groups_fire_in_antiphase():
     assert np.corrcoef(even, odd)[0, 1] < -0.5
 
 
+@pytest.mark.slow
 def test_b_sets_the_frequency():
     fs = [frequency(run_cpg(b=b, seconds=40)[0][-1200:, 0]) for b in (12.0, 20.0, 40.0)]
     assert fs[0] < fs[1] < fs[2], fs
@@ -67,6 +69,7 @@ def test_antiphase_eigenvalue_meets_matsuoka_condition():
     assert t.shape == (36, C.inhibitors) and np.all((t - np.arange(36)[:, None]) % 2 == 1)
 
 
+@pytest.mark.slow
 def test_euler_substeps_are_accurate():
     f4 = frequency(run_cpg(b=30.0, seconds=30)[0][-900:, 0])
     f40 = frequency(run_cpg(b=30.0, seconds=30, substeps=40)[0][-900:, 0])

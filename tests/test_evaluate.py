@@ -28,6 +28,7 @@ def history(d: Path):
         return [{k: v for k, v in r.items() if k not in TIMING} for r in csv.DictReader(f)]
 
 
+@pytest.mark.slow
 def test_same_seed_same_history_for_1_and_2_workers(tmp_path):
     a = evolve(small(workers=1), tmp_path / "a", progress=False)
     b = evolve(small(workers=2), tmp_path / "b", progress=False)
@@ -50,6 +51,7 @@ def test_a_simulations_result_does_not_depend_on_its_batch(tmp_path):
     assert np.array_equal(big.V[1], one.V[0]) and np.array_equal(big.L[1], one.L[0])
 
 
+@pytest.mark.slow
 def test_replay_reproduces_the_fitness_the_ga_saw(tmp_path):
     evolve(small(), tmp_path / "r", progress=False)
     best = json.loads((tmp_path / "r" / "best.json").read_text())
@@ -62,6 +64,7 @@ def test_replay_reproduces_the_fitness_the_ga_saw(tmp_path):
     assert total == pytest.approx(best["fitness"], rel=1e-12)
 
 
+@pytest.mark.slow
 def test_a_different_creature_evolves(tmp_path):
     snake = ROOT / "examples" / "creatures" / "snake.xml"
     info = load_creature(str(snake))

@@ -42,6 +42,7 @@ def _analyze(run, *args):
     return json.loads(r.stdout)
 
 
+@pytest.mark.slow
 def test_the_fitness_is_the_sum_of_each_worlds_own_and_each_world_replays_its_share_exactly(mixed):
     best = json.loads((mixed / "run" / "best.json").read_text())
     (extra,) = best["extra_scenarios"]
@@ -62,6 +63,7 @@ def test_the_fitness_is_the_sum_of_each_worlds_own_and_each_world_replays_its_sh
     assert [len(r["creatures"]) for r in eight] == [8, 8] and [len(r["creatures"]) for r in own] == [4, 4]
 
 
+@pytest.mark.slow
 def test_the_run_keeps_a_copy_of_each_extra_scenario_and_resumes_bit_for_bit_without_the_original(mixed, tmp_path):
     run = mixed / "run"
     copy = run / "scenario-extra-1.toml"
@@ -88,6 +90,7 @@ def test_the_run_keeps_a_copy_of_each_extra_scenario_and_resumes_bit_for_bit_wit
     assert hist(tmp_path / "straight") == hist(tmp_path / "resumed")
 
 
+@pytest.mark.slow
 def test_the_extra_world_changes_what_is_selected(mixed, tmp_path):
     """The same seed without the eight: generation 0 is the same population, scored in one world,
     so its fitness is the mixed run's own-world share of some individual, never the sum."""
@@ -101,9 +104,10 @@ def test_the_extra_world_changes_what_is_selected(mixed, tmp_path):
         assert both["scenario_fitness"] == alone["fitness"]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("args, message", [
     (["--extra-scenario", "nosuch"], "unknown scenario 'nosuch'"),
-    (["--extra-scenario", "water", "--engine", "ray"], "run.extra_scenarios is supported by --engine local only"),
+    (["--extra-scenario", "water", "--engine", "ray"], "run.extra_scenarios is supported by --engine local and warp only"),
     (["--set", "run.extra_scenarios=[1]"], "run.extra_scenarios must be a list of scenario names"),
     (["--set", "run.extra_scenarios=\"water\""], "'run.extra_scenarios' must be list"),
     (["--extra-scenario", "water", "--extra-weight", "1", "--extra-weight", "2"],
@@ -117,6 +121,7 @@ def test_bad_extra_scenarios_are_refused_in_one_line_before_anything_is_written(
     assert not (tmp_path / "out").exists()
 
 
+@pytest.mark.slow
 def test_a_malformed_extra_scenario_file_is_refused_naming_it(tmp_path):
     (tmp_path / "bad.toml").write_text("[[patterns]\nname = 1\n")
     r = _evolve(tmp_path, "out", "--extra-scenario", "bad.toml")

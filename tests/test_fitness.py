@@ -51,11 +51,12 @@ def _run_ground(window_s: float, steps: int = 120, seed: int = 3):
     from animata.evaluate.bench import bench_setup
     from animata.evaluate.episode import Simulator
     cfg, w, patterns, genomes, nsim = bench_setup("ground", 3, steps, seed,
-                                                  {"episode": {"physics": "fast", "propulsion_window": window_s}})
+                                                  {"episode": {"physics": "fast"}, "fitness": {"propulsion_window": window_s}})
     sim = Simulator(w, cfg, nsim, nthread=1)
     return sim, w, sim.run(genomes, patterns, steps)
 
 
+@pytest.mark.slow
 def test_a_one_period_propulsion_window_is_the_literal_sum_bit_for_bit():
     _, _, lit = _run_ground(0.0)
     _, w, one = _run_ground(1 / 60)
@@ -63,6 +64,7 @@ def test_a_one_period_propulsion_window_is_the_literal_sum_bit_for_bit():
     assert np.abs(lit.V).max() > 0.1  # the creatures moved
 
 
+@pytest.mark.slow
 def test_a_whole_episode_window_is_the_net_displacement_along_the_starting_axes():
     import mujoco
     steps = 120
@@ -91,21 +93,24 @@ def test_a_bad_propulsion_window_is_refused_in_one_line():
     from animata import config
     from animata.errors import UserError
     with pytest.raises(UserError, match="propulsion_window"):
-        config.build("quick", overrides={"episode": {"propulsion_window": -1.0}})
-    with pytest.raises(UserError, match="not supported by --engine warp"):
-        config.build("quick", overrides={"episode": {"propulsion_window": 5.0}, "run": {"engine": "warp"}})
+        config.build("quick", overrides={"fitness": {"propulsion_window": -1.0}})
+    # the Warp engine computes it too (tests/test_warp_fitness.py): no refusal
+    on_warp = config.build("quick", overrides={"fitness": {"propulsion_window": 5.0}, "run": {"engine": "warp"}})
+    assert on_warp.fitness.propulsion_window == 5.0
 
 
 def _tiny_run_replays_exactly(tmp_path, episode: dict, scenario: str | None = None) -> tuple[dict, str]:
-    """A 1-generation run of 4 with these episode keys (fast physics); every pattern's replay must
+    """A 1-generation run of 4 with these episode and fitness keys (fast physics); every pattern's replay must
     give best.json's pattern fitness exactly. Returns best.json and the run's config.toml text."""
     import json
     from animata import config
     from animata.run import evolve
     from animata.run.replay import replay_run
     run = {"generations": 1, "seed": 2, "workers": 1} | ({"scenario": scenario} if scenario else {})
-    cfg = config.build("quick", overrides={"run": run, "ga": {"population": 4, "elite": 1},
-                                           "episode": {"physics": "fast"} | episode})
+    fit = {k: v for k, v in episode.items() if k in config.FitnessSection.__dataclass_fields__}
+    cfg = config.build("quick", overrides={"run": run, "ga": {"population": 4, "elite": 1}, "fitness": fit,
+                                           "episode": {"physics": "fast"} | {k: v for k, v in episode.items()
+                                                                             if k not in fit}})
     evolve(cfg, tmp_path / "r", progress=False)
     best = json.loads((tmp_path / "r" / "best.json").read_text())
     for p in range(len(best["pattern_fitness"])):
@@ -114,6 +119,7 @@ def _tiny_run_replays_exactly(tmp_path, episode: dict, scenario: str | None = No
     return best, (tmp_path / "r" / "config.toml").read_text()
 
 
+@pytest.mark.slow
 def test_a_run_with_a_propulsion_window_replays_its_fitness_exactly(tmp_path):
     best, _ = _tiny_run_replays_exactly(tmp_path, {"steps": 90, "propulsion_window": 0.5})
     assert len(best["pattern_fitness"]) == 4
@@ -161,20 +167,22 @@ def test_propulsion_plane_is_checked_recorded_and_old_runs_keep_3d():
     from animata import config
     from animata.errors import UserError
     with pytest.raises(UserError, match="propulsion_plane"):
-        config.build("quick", overrides={"episode": {"propulsion_plane": "vertical"}})
-    with pytest.raises(UserError, match="not supported by --engine warp"):
-        config.build("quick", overrides={"episode": {"propulsion_plane": "horizontal"}, "run": {"engine": "warp"}})
-    assert config.build("quick").episode.propulsion_plane == "3d"
-    assert config.LEGACY[("episode", "propulsion_plane")] == "3d"
+        config.build("quick", overrides={"fitness": {"propulsion_plane": "vertical"}})
+    # the Warp engine computes it too (tests/test_warp_fitness.py): no refusal
+    on_warp = config.build("quick", overrides={"fitness": {"propulsion_plane": "horizontal"}, "run": {"engine": "warp"}})
+    assert on_warp.fitness.propulsion_plane == "horizontal"
+    assert config.build("quick").fitness.propulsion_plane == "3d"
+    assert config.LEGACY[("fitness", "propulsion_plane")] == "3d"
 
 
+@pytest.mark.slow
 def test_a_horizontal_run_scores_differently_from_3d_and_replays_exactly(tmp_path):
     from animata.evaluate.bench import bench_setup
     from animata.evaluate.episode import Simulator
     res = {}
     for plane in ("3d", "horizontal"):
-        cfg, w, patterns, genomes, nsim = bench_setup("water", 3, 120, 4, {"episode": {"physics": "fast",
-                                                                                       "propulsion_plane": plane}})
+        cfg, w, patterns, genomes, nsim = bench_setup("water", 3, 120, 4, {"episode": {"physics": "fast"},
+                                                                           "fitness": {"propulsion_plane": plane}})
         res[plane] = Simulator(w, cfg, nsim, nthread=1).run(genomes, patterns, 120)
     assert np.array_equal(res["3d"].L, res["horizontal"].L)  # the light term is untouched
     assert not np.allclose(res["3d"].V, res["horizontal"].V)  # in water they bob: V differs
@@ -210,6 +218,7 @@ def _destination_xy(world, p):
     return lights[int(np.argmax(np.where(lights[:, 3] > 0, lights[:, 3], -np.inf))), :2]
 
 
+@pytest.mark.slow
 def test_arrival_weight_scales_each_pattern_by_the_way_its_centre_of_mass_closed(tmp_path):
     """V and L are untouched; f = sum V L (1 + w a), with a measured here on a fresh MjData from the
     start pose and the end state; a run with it records the weight and replays exactly."""
@@ -218,7 +227,7 @@ def test_arrival_weight_scales_each_pattern_by_the_way_its_centre_of_mass_closed
     res, sims = {}, {}
     for w in (0.0, 3.0):
         cfg, world, patterns, genomes, nsim = bench_setup("obstacle-course", 3, 150, 5,
-                                                          {"episode": {"physics": "fast", "arrival_weight": w}})
+                                                          {"episode": {"physics": "fast"}, "fitness": {"arrival_weight": w}})
         sims[w] = Simulator(world, cfg, nsim, nthread=1)
         res[w] = sims[w].run(genomes, patterns, 150)
     assert res[0.0].scale is None
@@ -238,8 +247,9 @@ def test_arrival_weight_scales_each_pattern_by_the_way_its_centre_of_mass_closed
     assert best["fitness"] == pytest.approx(sum(best["pattern_fitness"]), rel=1e-12)
 
 
+@pytest.mark.slow
 def test_arrival_measured_as_a_mean_averages_the_share_over_every_control_period(tmp_path):
-    """episode.arrival_measure = "mean": a is the mean over control periods of the share closed after
+    """fitness.arrival_measure = "mean": a is the mean over control periods of the share closed after
     each period's physics, read here from the live state on a fresh MjData; V and L are untouched,
     and a run with it replays best.json's pattern fitness exactly."""
     from animata.evaluate.bench import bench_setup
@@ -248,7 +258,7 @@ def test_arrival_measured_as_a_mean_averages_the_share_over_every_control_period
     for measure in ("end", "mean"):
         cfg, world, patterns, genomes, nsim = bench_setup(
             "obstacle-course", 3, steps, 5,
-            {"episode": {"physics": "fast", "arrival_weight": 3.0, "arrival_measure": measure}})
+            {"episode": {"physics": "fast"}, "fitness": {"arrival_weight": 3.0, "arrival_measure": measure}})
         sim = Simulator(world, cfg, nsim, nthread=1)
         states = []
         res[measure] = sim.run(genomes, patterns, steps, progress=lambda t: states.append(sim.qpos.copy()))
@@ -275,18 +285,19 @@ def test_arrival_weight_is_checked_and_old_runs_keep_eq_13():
     from animata.errors import UserError
     for bad in (-1.0, float("nan"), 1000.0):
         with pytest.raises(UserError, match="arrival_weight"):
-            config.build("quick", overrides={"episode": {"arrival_weight": bad}})
-    with pytest.raises(UserError, match="not supported by --engine warp"):
-        config.build("quick", overrides={"episode": {"arrival_weight": 1.0}, "run": {"engine": "warp"}})
-    assert config.build("quick").episode.arrival_weight == 0.0
-    assert config.LEGACY[("episode", "arrival_weight")] == 0.0
+            config.build("quick", overrides={"fitness": {"arrival_weight": bad}})
+    # the Warp engine computes it too (tests/test_warp_fitness.py): no refusal
+    on_warp = config.build("quick", overrides={"fitness": {"arrival_weight": 1.0}, "run": {"engine": "warp"}})
+    assert on_warp.fitness.arrival_weight == 1.0
+    assert config.build("quick").fitness.arrival_weight == 0.0
+    assert config.LEGACY[("fitness", "arrival_weight")] == 0.0
     with pytest.raises(UserError, match="arrival_measure"):
-        config.build("quick", overrides={"episode": {"arrival_measure": "last"}})
-    assert config.build("quick").episode.arrival_measure == "end" == config.LEGACY[("episode", "arrival_measure")]
+        config.build("quick", overrides={"fitness": {"arrival_measure": "last"}})
+    assert config.build("quick").fitness.arrival_measure == "end" == config.LEGACY[("fitness", "arrival_measure")]
 
 
 def test_propulsion_toward_the_destination_pays_for_ground_gained_and_not_for_walking_on_past():
-    """episode.propulsion_axis = "destination", on hand-built paths: two eyes walking 2 m straight at
+    """fitness.propulsion_axis = "destination", on hand-built paths: two eyes walking 2 m straight at
     a destination and stopping there earn 2 m per eye; walking on 2 m past it pays it all back (the
     optical axis pays 4 m for that); circling at 0.5 m earns nothing; no destination keeps the axis."""
     dt, goal = 1 / 60, np.array([[2.0, 0.0, 0.3]])
@@ -316,6 +327,7 @@ def test_propulsion_toward_the_destination_pays_for_ground_gained_and_not_for_wa
     assert np.array_equal(at_goal, np.zeros((1, 1, 3)))
 
 
+@pytest.mark.slow
 def test_propulsion_toward_the_destination_in_an_episode_matches_the_live_sensors(tmp_path):
     """The Simulator's V under propulsion_axis = "destination" (per control period and over
     0.5-s windows) is max(0, sum of each sensor's displacement projected on its horizontal direction
@@ -330,7 +342,7 @@ def test_propulsion_toward_the_destination_in_an_episode_matches_the_live_sensor
         for axis in ("optical", "destination"):
             cfg, world, patterns, genomes, nsim = bench_setup(
                 "obstacle-course", 3, steps, 5,
-                {"episode": {"physics": "fast", "propulsion_axis": axis, "propulsion_window": window}})
+                {"episode": {"physics": "fast"}, "fitness": {"propulsion_axis": axis, "propulsion_window": window}})
             sim = Simulator(world, cfg, nsim, nthread=1)
             states = [sim.qpos.copy()]  # replaced by the start state below
             res[axis] = sim.run(genomes, patterns, steps, progress=lambda t: states.append(sim.qpos.copy()))
@@ -366,15 +378,17 @@ def test_propulsion_axis_is_checked_and_old_runs_keep_the_optical_axis():
     from animata import config
     from animata.errors import UserError
     with pytest.raises(UserError, match="propulsion_axis"):
-        config.build("quick", overrides={"episode": {"propulsion_axis": "light"}})
-    with pytest.raises(UserError, match="not supported by --engine warp"):
-        config.build("quick", overrides={"episode": {"propulsion_axis": "destination"}, "run": {"engine": "warp"}})
-    assert config.build("quick").episode.propulsion_axis == "optical"
-    assert config.LEGACY[("episode", "propulsion_axis")] == "optical"
+        config.build("quick", overrides={"fitness": {"propulsion_axis": "light"}})
+    # the Warp engine computes it too (tests/test_warp_fitness.py): no refusal
+    on_warp = config.build("quick", overrides={"fitness": {"propulsion_axis": "destination"}, "run": {"engine": "warp"}})
+    assert on_warp.fitness.propulsion_axis == "destination"
+    assert config.build("quick").fitness.propulsion_axis == "optical"
+    assert config.LEGACY[("fitness", "propulsion_axis")] == "optical"
 
 
+@pytest.mark.slow
 def test_a_swarm_scored_by_its_weakest_member_is_n_times_its_worst_creatures_product(tmp_path):
-    """episode.swarm_fitness = "weakest": V and L are untouched, each pattern scores n_creatures
+    """fitness.creatures = "weakest": V and L are untouched, each pattern scores n_creatures
     times its worst creature's V L, never more than the sum, and as much as the sum when every
     creature does alike; "sum" is eq. (13) bit for bit; a run with it replays exactly."""
     from animata import config
@@ -384,7 +398,7 @@ def test_a_swarm_scored_by_its_weakest_member_is_n_times_its_worst_creatures_pro
     res = {}
     for reading in ("sum", "weakest"):
         cfg, world, patterns, genomes, nsim = bench_setup("swarm", 3, 120, 5,
-                                                          {"episode": {"physics": "fast", "swarm_fitness": reading}})
+                                                          {"episode": {"physics": "fast"}, "fitness": {"creatures": reading}})
         res[reading] = Simulator(world, cfg, nsim, nthread=1).run(genomes, patterns, 120)
     s, w = res["sum"], res["weakest"]
     assert np.array_equal(s.V, w.V) and np.array_equal(s.L, w.L)
@@ -396,14 +410,15 @@ def test_a_swarm_scored_by_its_weakest_member_is_n_times_its_worst_creatures_pro
     same = np.repeat(vl[..., :1], 4, axis=2)  # four alike: the two readings agree
     assert fitness.fitness(same, np.ones_like(same), swarm="weakest") == pytest.approx(
         fitness.fitness(same, np.ones_like(same)), rel=1e-12)
-    best, toml = _tiny_run_replays_exactly(tmp_path, {"steps": 60, "swarm_fitness": "weakest"}, "swarm")
-    assert 'swarm_fitness = "weakest"' in toml
+    best, toml = _tiny_run_replays_exactly(tmp_path, {"steps": 60, "creatures": "weakest"}, "swarm")
+    assert 'creatures = "weakest"' in toml
     assert best["fitness"] == pytest.approx(sum(best["pattern_fitness"]), rel=1e-12)
-    with pytest.raises(UserError, match="swarm_fitness"):
-        config.build("quick", overrides={"episode": {"swarm_fitness": "min"}})
-    with pytest.raises(UserError, match="not supported by --engine warp"):
-        config.build("quick", overrides={"episode": {"swarm_fitness": "weakest"}, "run": {"engine": "warp"}})
-    assert config.build("quick").episode.swarm_fitness == "sum" == config.LEGACY[("episode", "swarm_fitness")]
+    with pytest.raises(UserError, match="creatures"):
+        config.build("quick", overrides={"fitness": {"creatures": "min"}})
+    # the Warp engine computes it too (tests/test_warp_fitness.py): no refusal
+    on_warp = config.build("quick", overrides={"fitness": {"creatures": "weakest"}, "run": {"engine": "warp"}})
+    assert on_warp.fitness.creatures == "weakest"
+    assert config.build("quick").fitness.creatures == "sum" == config.LEGACY[("fitness", "creatures")]
 
 
 def test_crowded_marks_a_creature_with_a_body_within_the_distance_of_another_creatures():
@@ -449,8 +464,9 @@ class _CrowdCounter:
         self._add(sim)
 
 
+@pytest.mark.slow
 def test_crowding_weight_takes_its_share_from_each_creatures_product_and_leaves_the_motion(tmp_path):
-    """episode.crowding_weight w on the swarm: V and L are those of w = 0 bit for bit (the cost
+    """fitness.crowding_weight w on the swarm: V and L are those of w = 0 bit for bit (the cost
     never changes the motion), each creature's scale is crowding_factor of the share of control
     periods it ended crowded (counted here independently), the creatures' shares differ, and the
     fitness is never above w = 0's; a run with it replays exactly; bad values are refused."""
@@ -461,7 +477,7 @@ def test_crowding_weight_takes_its_share_from_each_creatures_product_and_leaves_
     res, steps = {}, 120
     for w in (0.0, 2.0):
         cfg, world, patterns, genomes, nsim = bench_setup(
-            "swarm", 3, steps, 5, {"episode": {"physics": "fast", "crowding_weight": w, "crowding_distance": 2.65}})
+            "swarm", 3, steps, 5, {"episode": {"physics": "fast"}, "fitness": {"crowding_weight": w, "crowding_distance": 2.65}})
         # the ring's neighbours start 2.6 m apart (body to body): 2.65 BL is reached by some, not all
         counter = _CrowdCounter(2.65 * world.creature.length_m)
         res[w] = Simulator(world, cfg, nsim, nthread=1).run(genomes, patterns, steps, recorder=counter)
@@ -478,7 +494,8 @@ def test_crowding_weight_takes_its_share_from_each_creatures_product_and_leaves_
     for bad in ({"crowding_weight": -1.0}, {"crowding_weight": 101.0}, {"crowding_distance": 0.0},
                 {"crowding_distance": 11.0}):
         with pytest.raises(UserError, match=next(iter(bad))):
-            config.build("quick", overrides={"episode": bad})
-    with pytest.raises(UserError, match="crowding_weight = 1 is not supported by --engine warp"):
-        config.build("quick", overrides={"episode": {"crowding_weight": 1.0}, "run": {"engine": "warp"}})
-    assert config.build("quick").episode.crowding_weight == 0.0 == config.LEGACY[("episode", "crowding_weight")]
+            config.build("quick", overrides={"fitness": bad})
+    # the Warp engine computes it too (tests/test_warp_fitness.py): no refusal
+    on_warp = config.build("quick", overrides={"fitness": {"crowding_weight": 1.0}, "run": {"engine": "warp"}})
+    assert on_warp.fitness.crowding_weight == 1.0
+    assert config.build("quick").fitness.crowding_weight == 0.0 == config.LEGACY[("fitness", "crowding_weight")]

@@ -21,6 +21,8 @@ import tomli_w
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+pytestmark = pytest.mark.slow
+
 NASTY_FLOATS = [math.nan, math.inf, -math.inf, 0.0, -0.0, -9.81, 9.81, 1e12, -1e12, 1e308, -1.0, 0.5, 2.0]
 
 
@@ -51,7 +53,7 @@ scenario = st.fixed_dictionaries({"name": st.text("abc", min_size=0, max_size=4)
 
 # --set values: per key, first the ones that are fine, then out of range, of the wrong type or absurd
 SET_VALUES = {
-    "ann.hidden": ([0, 2], [-1, 2**70, "x"]), "ann.temperature": ([4.0, 1.0], [0.0, -1.0, math.nan]),
+    "ann.hidden": ([0, 2], [-1, 2**70, "x"]), "ann.temperature": ([4.0], [1.0, 0.0, -1.0, math.nan]),
     "ann.light_gain": ([1.0, 8.0], [0.0, 1e9]), "cpg.posture": ([0.0, 1.0], [-1.0, 6.0]),
     "cpg.inhibitors": ([0, 2], [3, -2]), "cpg.dt_substeps": ([1, 2], [0]), "episode.substeps": ([0, 1, 2], [-1, 2**70]),
     "episode.control_hz": ([60.0, 1.0, 1e4], [0.0, -60.0, math.inf]),

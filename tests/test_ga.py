@@ -26,18 +26,6 @@ def test_mutation_replaces_genes_at_rate_pm_with_uniform_values():
     assert abs(new.mean()) < 0.02 and new.var() == pytest.approx(1 / 3, rel=0.03)  # U[-1, 1]
 
 
-def test_chromosome_reading_replaces_one_gene_in_a_fraction_pm_of_the_children():
-    rng = np.random.default_rng(3)
-    g = np.full((20000, 50), 5.0)
-    out = ga.apply_mutation(g, GASection(mutation="chromosome", mutation_rate=0.05), rng)
-    changed = (out != 5.0).sum(axis=1)
-    assert set(np.unique(changed)) <= {0, 1}, "at most one gene per child"
-    frac = changed.mean()
-    assert abs(frac - 0.05) < 5 * np.sqrt(0.05 * 0.95 / len(g))
-    cols = np.flatnonzero((out != 5.0).any(axis=0))
-    assert len(cols) == 50, "the replaced gene is chosen uniformly: every position gets hit"
-
-
 def test_genes_reading_replaces_a_fixed_mean_number_of_genes_per_child_whatever_the_length():
     rng = np.random.default_rng(4)
     for n in (100, 1676):

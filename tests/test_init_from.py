@@ -58,6 +58,7 @@ def source_run(tmp_path_factory):
     return cwd / "first"
 
 
+@pytest.mark.slow
 def test_a_run_started_from_another_begins_where_it_ended_reproduces_and_resumes_without_it(tmp_path, source_run):
     shutil.copytree(source_run, tmp_path / "first")
     first = json.loads((tmp_path / "first" / "best.json").read_text())
@@ -89,6 +90,7 @@ def test_a_run_started_from_another_begins_where_it_ended_reproduces_and_resumes
     assert len((seeded / "history.csv").read_text().strip().split("\n")) == 1 + 3
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("source, message", [
     ("nowhere", "does not exist"),
     ("bad.json", "is not valid JSON"),

@@ -55,3 +55,38 @@ def test_water_forces_of_a_simulation_do_not_depend_on_its_batch():
     apart = np.concatenate([water.forces(**{k: v[i:i + 1] for k, v in views.items()}) for i in range(n)])
     assert np.abs(together).max() > 1.0
     assert np.array_equal(together, apart)
+
+
+def test_reactive_water_forces_of_a_simulation_do_not_depend_on_its_batch():
+    """The same with the reactive model, over two calls (its history): all 48 together, halves as
+    the evaluator's overlap calls it (rows=), and one by one, all bit for bit the same."""
+    import mujoco
+    from mujoco import batch as mjbatch
+
+    from animata import config
+    from animata.world.fluids import fluids
+    from animata.world.load import load_world
+    world = load_world(config.build("quick", overrides={"run": {"scenario": "water"}}))
+    world.scenario.water_model = "reactive"
+    m, n = world.model, 48
+    rng = np.random.default_rng(4)
+    b = mjbatch.Batch(m, n, 1)
+    b.bind("qpos")[:] = world.initial_qpos(0)
+    b.bind("qpos")[:, 2] += rng.uniform(0.0, 1.5, n)
+    qvel = b.bind("qvel")
+    states = [rng.normal(scale=0.5, size=(n, m.nv)) for _ in range(2)]
+    views = {k: b.bind(k) for k in ("geom_xpos", "geom_xmat", "xpos", "cvel", "subtree_com", "xipos")}
+    ways = {"together": [slice(0, n)], "halves": [slice(0, 20), slice(20, n)],
+            "apart": [slice(i, i + 1) for i in range(n)]}
+    out = {}
+    for name, parts in ways.items():
+        water, _ = fluids(world)
+        water.reset()
+        for q in states:
+            qvel[:] = q
+            b.forward(stage=mujoco.mjtStage.mjSTAGE_VEL)
+            got = np.concatenate([water.forces(**{k: v[p] for k, v in views.items()}, rows=p) for p in parts])
+        out[name] = got
+    assert np.abs(out["together"]).max() > 1.0
+    assert np.array_equal(out["together"], out["halves"])
+    assert np.array_equal(out["together"], out["apart"])

@@ -1,9 +1,8 @@
 """The pressure input's path to the CPG (docs/paper.md, "The pressure input's path to the CPG"):
-ann.pressure_gain scales S_P where the ANN reads it, cpg.phase_modulation lets an ANN output move
-each joint's quadrature synapse (so the medium can change the body wave's phase, not only its
-amplitude and rate), and `analyze --zero-pressure` replays a genome whose controller cannot tell
-water from air, while the trajectory keeps the true medium. cpg.medium_synapses gives the joints a
-second set of phase synapses for the water, picked by the S_P the controller reads."""
+`analyze --zero-pressure` replays a genome whose controller cannot tell water from air, while the
+trajectory keeps the true medium. cpg.medium_synapses gives the joints a second set of phase
+synapses for the water, picked by the S_P the controller reads. (ann.pressure_gain and
+cpg.phase_modulation were retired: docs/retired.md.)"""
 from __future__ import annotations
 
 import numpy as np
@@ -21,66 +20,6 @@ def _cfg(**cpg_ann) -> config.Config:
         sec, key = k.split("__")
         ov[sec][key] = v
     return config.build("quick", overrides=ov)
-
-
-def test_defaults_are_off_and_old_runs_read_them_as_off():
-    cfg = config.build("quick")
-    assert cfg.cpg.phase_modulation == 0.0 and cfg.ann.pressure_gain == 1.0
-    assert config.LEGACY[("cpg", "phase_modulation")] == 0.0 and config.LEGACY[("ann", "pressure_gain")] == 1.0
-
-
-def test_phase_modulation_is_a_shift_of_the_quadrature_synapse():
-    """A genome whose ANN emits q_i drives the CPG as the unmodulated controller with s_i + m (2 q_i - 1):
-    the output q_i moves the synapse, nothing else (to rounding: the ANN's q_i is a sigmoid's)."""
-    m = 0.7
-    cfg_mod, cfg_off = _cfg(cpg__phase_modulation=m), _cfg()
-    world = load_world(cfg_off)
-    lay_mod, lay_off = layout_for(world, cfg_mod), layout_for(world, cfg_off)
-    n = world.n_dof
-    assert lay_mod.n_outputs == lay_off.n_outputs + n and lay_mod.n_genes == lay_off.n_genes + n * (lay_off.hidden + 1)
-    rng = np.random.default_rng(0)
-    v = rng.uniform(0.1, 0.9, lay_off.n_outputs)
-    synapses = rng.uniform(-1, 1, 2 * n)
-    g_off = lay_off.constant_genome(v, synapses, cfg_off.ann.temperature)
-    q = rng.uniform(0.05, 0.95, n)  # each joint's own shift m (2 q_i - 1)
-    g_mod = lay_mod.constant_genome(np.concatenate([v, q]), synapses, cfg_mod.ann.temperature)
-    shifted = synapses.copy()
-    shifted[n:] += m * (2 * q - 1.0)
-    g_ref = lay_off.constant_genome(v, shifted, cfg_off.ann.temperature)
-    readings = rng.uniform(0, 1, (1, world.n_sensors, 3))
-    angle, omega = rng.normal(0, 0.2, (1, n)), rng.normal(0, 1, (1, n))
-    out = {}
-    for name, cfg, lay, g in (("mod", cfg_mod, lay_mod, g_mod), ("ref", cfg_off, lay_off, g_ref),
-                              ("off", cfg_off, lay_off, g_off)):
-        pol = Policy(world, cfg, 1)
-        w, mot = pol.controllers(g[None], np.array([0]))
-        pol.reset()
-        out[name] = np.stack([pol.act(w, mot, readings, angle, omega) for _ in range(30)])
-    np.testing.assert_allclose(out["mod"], out["ref"], rtol=0, atol=1e-7)
-    assert np.abs(out["mod"] - out["off"]).max() > 0.05  # and the shift does change the torques
-
-
-def test_pressure_gain_scales_what_the_ann_reads_of_s_p():
-    cfg1, cfg8 = _cfg(), _cfg(ann__pressure_gain=8.0)
-    world = load_world(cfg1)
-    lay = layout_for(world, cfg1)
-    g = np.random.default_rng(1).uniform(-1, 1, (1, lay.n_genes))
-    angle = np.zeros((1, world.n_dof))
-    dry = np.zeros((1, world.n_sensors, 3))
-    dry[..., 1] = 1.0
-    wet = dry.copy()
-    wet[..., 2] = 1.0
-    change = {}
-    for name, cfg in (("1", cfg1), ("8", cfg8)):
-        pol = Policy(world, cfg, 1)
-        w, mot = pol.controllers(g, np.array([0]))
-        outs = []
-        for reading in (dry, wet):
-            pol.reset()
-            pol.act(w, mot, reading, angle, angle)
-            outs.append(pol.last_outputs.copy())
-        change[name] = np.abs(outs[1] - outs[0]).max()
-    assert change["8"] > 3 * change["1"] > 0, change
 
 
 def _torques(world, cfg, genome, reading, steps=30, seed=3, medium=None):
@@ -141,11 +80,12 @@ def tiny_shore_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("run") / "shore"
     cfg = config.build("quick", overrides={"run": {"scenario": "shore", "generations": 1, "workers": 1},
                                            "ga": {"population": 2, "elite": 1}, "episode": {"steps": 60},
-                                           "ann": {"pressure_gain": 8.0}, "cpg": {"phase_modulation": 1.0}})
+                                           "cpg": {"medium_synapses": True}})
     evolve(cfg, out, progress=False, log=lambda s: None)
     return out
 
 
+@pytest.mark.slow
 def test_zero_pressure_blinds_the_controller_not_the_record(tiny_shore_run, capsys):
     import json
     from animata.analysis.variants import replay_variant
@@ -162,6 +102,7 @@ def test_zero_pressure_blinds_the_controller_not_the_record(tiny_shore_run, caps
     assert r["creatures"][0]["media"]["water"]["fraction_of_time"] > 0.5
 
 
+@pytest.mark.slow
 def test_the_wave_figure_shows_the_heads_true_medium(tiny_shore_run, tmp_path):
     """The kymograph's medium band is the head's true S_P: all water (blue) for pattern B, which
     starts afloat, all land (tan) for the 1-s pattern A on the beach, and it stays the true
@@ -269,8 +210,7 @@ def test_body_medium_config_is_checked_and_off_for_old_runs():
         _body_cfg(sensors__medium_sensing="tail")
     with pytest.raises(UserError, match='medium_sensing = "body" needs cpg.medium_synapses'):
         _body_cfg(cpg__medium_synapses=False)
-    with pytest.raises(UserError, match='sensors.medium_sensing = "body" is not supported by --engine warp'):
-        _body_cfg(run__engine="warp")
+    assert _body_cfg(run__engine="warp").sensors.medium_sensing == "body"  # the Warp engine reads it too
     from animata.world import scenario as scenario_mod
     lit = config.build("literal", overrides={"run": {"scenario": SHORE_BODY}},
                        scenario_defaults=scenario_mod.load(SHORE_BODY).config)

@@ -55,6 +55,7 @@ def _swarm(negative, pop=3, steps=90, overrides=None):
     return bench_setup("swarm", pop, steps, 5, extra)
 
 
+@pytest.mark.slow
 def test_a_genome_widened_with_zero_s_l_minus_synapses_is_the_same_controller():
     """The swarm of four: a genome without S_L- and the same genome widened (zero synapses from S_L-)
     score the same V and L; giving the S_L- synapses weight changes them (the input is live); the
@@ -130,6 +131,7 @@ def _evolve(cwd, out, *extra):
                           capture_output=True, text=True, timeout=600, cwd=cwd)
 
 
+@pytest.mark.slow
 def test_a_run_without_the_input_seeds_one_with_it_and_keeps_its_fitness(tmp_path):
     """--init-from a run made without S_L-: the genome is widened with zero synapses, so generation
     0 of the new run holds a controller at least as fit as the source; init.json says so."""
@@ -150,10 +152,11 @@ def test_a_run_without_the_input_seeds_one_with_it_and_keeps_its_fitness(tmp_pat
     assert not (tmp_path / "narrow").exists()
 
 
-def test_the_key_is_checked_recorded_and_refused_by_warp():
+def test_the_key_is_checked_recorded_and_taken_by_warp():
     assert config.build("quick").ann.negative_light_input is False
     assert config.LEGACY[("ann", "negative_light_input")] is False
     with pytest.raises(UserError, match="negative_light_input"):
         config.build("quick", overrides={"ann": {"negative_light_input": 1}})
-    with pytest.raises(UserError, match="ann.negative_light_input = true is not supported by --engine warp"):
-        config.build("quick", overrides={"ann": {"negative_light_input": True}, "run": {"engine": "warp"}})
+    # the Warp engine reads it too (tests/test_warp_fitness.py): no refusal
+    assert config.build("quick", overrides={"ann": {"negative_light_input": True},
+                                            "run": {"engine": "warp"}}).ann.negative_light_input is True

@@ -75,6 +75,7 @@ def test_fast_setting_is_stable_under_random_square_wave_drive(sal, seed):
     assert r["max_penetration_m"] < 0.06
 
 
+@pytest.mark.slow
 def test_fast_setting_keeps_the_margin_at_double_torque(sal):
     """The rule the standard setting passes, on more seeds: none of 8 warns (measured 0 of 16)."""
     model, data = P.ground_scene(sal, setting="fast")
@@ -85,6 +86,7 @@ def test_fast_setting_keeps_the_margin_at_double_torque(sal):
         assert r["warnings"] == 0 and r["finite"] and r["max_qvel"] < 100.0, seed
 
 
+@pytest.mark.slow
 def test_fast_settings_damping_is_what_keeps_the_margin(sal):
     """Without the trunk's damping, Euler x2 warns on most seeds at doubled torque (14 of 16)."""
     model, data = P.ground_scene(sal, "euler", 2)
@@ -209,6 +211,7 @@ def test_a_run_stored_before_physics_settings_reads_as_standard():
     assert w.substeps == 4 and w.model.opt.timestep == pytest.approx(1 / 240)
 
 
+@pytest.mark.slow
 def test_fast_setting_on_a_creature_without_a_trunk_says_so_once():
     """The snake's joints are not named spine*: the setting says so in one line per process (not one
     per world built), and only its substeps apply."""

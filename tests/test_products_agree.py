@@ -10,7 +10,7 @@ import pytest
 
 from run_fixture import tiny_run
 
-pytestmark = pytest.mark.xdist_group("render")
+pytestmark = [pytest.mark.xdist_group("render"), pytest.mark.rendering]
 
 
 @pytest.fixture(scope="module")

@@ -11,6 +11,7 @@ import termios
 import time
 
 import numpy as np
+import pytest
 
 from animata import progress
 
@@ -68,6 +69,7 @@ def test_live_line_advances_within_one_generation(tmp_path):
     assert re.search(r"generation 0 \(1/1\): best \S+, mean \S+, best so far \S+; [\d.]+ s, [\d,]+ steps/s", out)
 
 
+@pytest.mark.slow
 def test_not_a_terminal_gives_one_line_per_generation(tmp_path):
     env = dict(os.environ, ANIMATA_PROGRESS_INTERVAL="0")
     r = subprocess.run(EVOLVE + ["--generations", "3", "--steps", "60", "--out", str(tmp_path / "r")],
@@ -83,6 +85,7 @@ def test_not_a_terminal_gives_one_line_per_generation(tmp_path):
         assert float(re.search(r": best (\S+),", line).group(1)) == float(f"{best:.4g}")
 
 
+@pytest.mark.slow
 def test_no_progress_is_quiet(tmp_path):
     r = subprocess.run(EVOLVE + ["--generations", "2", "--steps", "30", "--no-progress", "--out", str(tmp_path / "r")],
                        capture_output=True, text=True, timeout=900)
@@ -90,6 +93,7 @@ def test_no_progress_is_quiet(tmp_path):
     assert "generation 0 (1/2)" not in r.stdout and "simulated" not in r.stderr and r.stderr.strip() == ""
 
 
+@pytest.mark.slow
 def test_progress_does_not_change_the_run(tmp_path):
     """The evaluator's progress callback only observes: same history and best with it as without."""
     from animata import config

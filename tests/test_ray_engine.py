@@ -31,7 +31,7 @@ from animata.evolve import registry  # noqa: E402
 from animata.run import evolve  # noqa: E402
 from animata.world.load import load_world  # noqa: E402
 
-pytestmark = pytest.mark.xdist_group("ray")
+pytestmark = [pytest.mark.xdist_group("ray"), pytest.mark.ray]
 RAY_BIN = Path(sys.executable).with_name("ray")
 COLUMNS = ("generation", "best", "mean", "std", "best_so_far", "unstable", "evaluations")
 
@@ -104,10 +104,10 @@ def test_ray_engine_gives_the_local_history_bit_for_bit(cluster, tmp_path, monke
 
 
 def test_a_swarm_scored_by_its_weakest_creature_gives_the_local_best_bit_for_bit(cluster, tmp_path, monkeypatch):
-    """episode.swarm_fitness = "weakest" through Ray: the same fitness and per-pattern shares as locally."""
+    """fitness.creatures = "weakest" through Ray: the same fitness and per-pattern shares as locally."""
     monkeypatch.setenv("ANIMATA_RAY_CPUS_PER_ACTOR", "1")
     over = {"run": {"generations": 1, "seed": 11, "scenario": "swarm"}, "ga": {"population": 4},
-            "episode": {"steps": 30, "swarm_fitness": "weakest"}}
+            "episode": {"steps": 30}, "fitness": {"creatures": "weakest"}}
     evolve(config.build("quick", overrides=over), tmp_path / "local", progress=False)
     over["run"]["engine"] = "ray"
     evolve(config.build("quick", overrides=over), tmp_path / "ray", progress=False, ray_address=cluster)

@@ -8,6 +8,7 @@ from __future__ import annotations
 import json
 import shutil
 import subprocess
+from pathlib import Path
 
 import mujoco
 import numpy as np
@@ -232,3 +233,26 @@ def test_weights_blend_to_half_at_each_joint_and_the_middles_are_rigid():
         pair = ((j[:, 0] == ia) & (j[:, 1] == ib)) | ((j[:, 0] == ib) & (j[:, 1] == ia))
         assert pair.any() and np.abs(w[pair, 0] - 0.5).min() < 0.05, model.body(b).name
     assert (w[:, 0] > 0.999).mean() > 0.2  # away from the joints the surface is rigid
+
+
+def test_the_docs_give_the_salamanders_vertex_and_triangle_counts():
+    """docs/render.md's figures are what a render of the built-in salamander writes: its skin at
+    the start pose, with the body length the glTF writer measures there."""
+    import re
+    import types
+
+    import mujoco
+
+    from animata import config
+    from animata.render import body_length
+    from animata.world.load import load_world
+    doc = (Path(__file__).resolve().parents[1] / "docs" / "render.md").read_text()
+    m = re.search(r"Salamander: (\d+) vertices, (\d+) triangles", doc)
+    assert m, "docs/render.md lost its vertex and triangle counts"
+    w = load_world(config.build("quick"))
+    d = mujoco.MjData(w.model)
+    d.qpos[:] = w.initial_qpos(0)
+    mujoco.mj_forward(w.model, d)
+    start = types.SimpleNamespace(xpos=d.xpos[None].copy(), xquat=d.xquat[None].copy(), meta={})
+    sk = creature_skin(w.model, 0, length_m=body_length(w.model, start))
+    assert (len(sk.pos), len(sk.idx) // 3) == (int(m.group(1)), int(m.group(2)))

@@ -38,6 +38,7 @@ def _not_blank(png: Path) -> np.ndarray:
     return img
 
 
+@pytest.mark.slow
 def test_every_plot_is_written_at_its_size_and_not_blank(world, tmp_path):
     model, traj = world
     res = write_plots(model, traj, tmp_path / "plots", _history(tmp_path / "history.csv"))
@@ -76,6 +77,7 @@ def test_bad_history_columns_are_reported(world, tmp_path):
     assert "missing column 'generation'" in res["fitness"]
 
 
+@pytest.mark.slow
 def test_render_products_writes_what_was_asked(world, tmp_path):
     model, traj = world
     res = render_products(model, traj, tmp_path, video=None, html="viewer.html", gltf="best.glb", plots="plots",
@@ -127,9 +129,45 @@ def test_fitness_plot_has_whole_generations_and_a_unit(world, tmp_path, saved):
     ax = saved["fitness"].axes[0]
     ticks = [t for t in ax.get_xticks() if ax.get_xlim()[0] <= t <= ax.get_xlim()[1]]
     assert ticks and all(float(t).is_integer() for t in ticks), ticks
-    assert "m/s" in ax.get_ylabel()
+    # eq. 13 sums sensor speeds and light readings over every step: a score, not a speed
+    assert "eq. 13" in ax.get_ylabel() and "no unit" in ax.get_ylabel() and "m/s" not in ax.get_ylabel()
 
 
+def test_figures_say_what_they_show_in_readable_type(world, tmp_path, saved):
+    """cpg: neurons named by the joint each drives, a colorbar saying what y is, both panels with a time
+    axis; trajectory: the pattern and the path's point (the centre of mass, as the speed) named; the
+    joint and footfall labels at 9 pt or more."""
+    model, traj = world
+    write_plots(model, traj, tmp_path / "plots", None)
+    top, bottom, bar = saved["cpg"].axes[:3]
+    from animata.render.plots import cpg_joints
+    n = traj.cpg.shape[2]
+    joints = cpg_joints(model, n)
+    from animata.render import creature_bodies
+    mine = set(creature_bodies(model, 0))
+    drives = [model.joint(int(model.actuator_trnid[a, 0])).name.removeprefix("c0/")
+              for a in range(model.nu) if model.jnt_bodyid[model.actuator_trnid[a, 0]] in mine]
+    assert joints == drives[:n] and len(set(joints)) > 1
+    labels = [t.get_text() for t in top.get_yticklabels()]
+    assert labels and all(lab.split(" ", 1)[1] == joints[int(lab.split()[0])] for lab in labels), labels
+    assert "y" in bar.get_ylabel() and bar.get_ylabel() != "y"
+    assert top.get_xlabel() == "time (s)" and bottom.get_xlabel() == "time (s)"
+    lanes = [ln.get_ydata() for ln in bottom.get_lines()]
+    assert len(lanes) == min(4, n)
+    for k, y in enumerate(lanes):  # each neuron in its own lane: no curve hides another
+        assert k - 1e-9 <= y.min() and y.max() <= k + 0.9 + 1e-9
+    title = saved["trajectory"].axes[0].get_title()
+    assert "centre-of-mass path" in title and f"pattern {traj.meta['pattern']}" in title, title
+    path = saved["trajectory"].axes[0].get_lines()[0].get_xydata()
+    from animata.analysis.metrics import centre_of_mass
+    b = creature_bodies(model, 0)
+    assert np.allclose(path, centre_of_mass(traj.xpos[:, b], model.body_mass[b])[:, :2])
+    assert min(t.get_fontsize() for t in saved["joint_angles"].axes[0].get_yticklabels()) >= 9
+    startup = [t for t in saved["footfall"].axes[0].texts if "start-up" in t.get_text()]
+    assert all(t.get_fontsize() >= 9 for t in startup)
+
+
+@pytest.mark.slow
 def test_joint_plot_title_says_spine_only_for_a_creature_with_one(world, tmp_path, saved):
     import mujoco
     model, traj = world

@@ -16,6 +16,8 @@ from animata.render import gl
 from animata.render.video import expected_frames, output_stride, render_video
 from render_fixture import make_world
 
+pytestmark = pytest.mark.rendering
+
 REPO = Path(__file__).resolve().parents[1]
 HAVE_GL, WHY = gl.choose_backend()
 needs_gl = pytest.mark.skipif(HAVE_GL is None, reason=f"no headless OpenGL here: {WHY}")

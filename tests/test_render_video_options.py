@@ -18,7 +18,7 @@ from render_fixture import make_world
 REPO = Path(__file__).resolve().parents[1]
 HAVE_GL, WHY = gl.choose_backend()
 needs_gl = pytest.mark.skipif(HAVE_GL is None, reason=f"no headless OpenGL here: {WHY}")
-pytestmark = pytest.mark.xdist_group("render")
+pytestmark = [pytest.mark.xdist_group("render"), pytest.mark.rendering]
 
 
 def test_frame_indices_follow_the_requested_fps():
@@ -122,3 +122,20 @@ def test_cli_patterns_all_longer_than_training(small_run, tmp_path):
     r = _animata("render", d, "--no-video", "--frames", tmp_path / "png", "--quiet")
     assert r.returncode == 2 and "refusing to overwrite" in r.stderr and "Traceback" not in r.stderr
     assert sorted(p.name for p in (tmp_path / "png").iterdir()) == before
+
+
+@pytest.mark.parametrize("w,h", [(320, 240), (1280, 720)])
+def test_caption_and_title_leave_most_of_a_small_frame_to_the_creature(w, h):
+    """On a 320x240 frame the caption (top left) and a segment's title (lower third) together cover
+    at most a third of the rows; the type stays at 9 px or more."""
+    from animata.render.video import _caption, _title, caption_fonts, caption_lines
+    font, title_font = caption_fonts(h)
+    assert font.size >= 9 and title_font.size >= 10
+    frame = np.full((h, w, 3), 128, np.uint8)
+    lines = caption_lines("scenario ground | pattern 0 | generation 99", "fitness 5.5e+05", "speed 0.123 BL/s",
+                          "duty factor fl 0.40 fr 0.41 hl 0.39 hr 0.42", 12.34, h)
+    out = _title(_caption(frame, lines, font), ["pattern 0  A   (1 of 4)", "fitness 1.2e+05   speed 0.123 BL/s"],
+                 title_font, 1.0)
+    rows = (np.abs(out.astype(int) - frame).max(axis=(1, 2)) > 0).mean()
+    assert rows <= (0.34 if h < 480 else 0.45), rows
+    assert len(lines) == (2 if h < 480 else 4) and any("t = " in s for s in lines)

@@ -11,6 +11,8 @@ from animata.render import html as html_mod
 from animata.render.html import ViewerNotBuilt, write_html
 from render_fixture import make_world
 
+pytestmark = pytest.mark.browser
+
 CHROMIUM = shutil.which("chromium") or ("/usr/bin/chromium" if Path("/usr/bin/chromium").exists() else None)
 ARGS = ["--headless", "--no-sandbox", "--use-angle=swiftshader", "--enable-unsafe-swiftshader",
         "--disable-background-networking", "--disable-component-update", "--disable-sync", "--no-first-run"]

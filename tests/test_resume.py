@@ -18,6 +18,8 @@ import pytest
 
 from animata.storage import load_checkpoint
 
+pytestmark = pytest.mark.slow
+
 TIMING = ("seconds", "evals_per_s")
 RUN = ["evolve", "ground", "--population", "4", "--steps", "30", "--seed", "11", "--workers", "1",
        "--no-render", "--no-progress"]
@@ -135,7 +137,7 @@ def test_sigint_sigterm_exit_cleanly_with_the_resume_command(sig, reference, tmp
     assert 1 <= g < 12 and state["generation"] == g
     assert [int(r["generation"]) for r in history(d)] == list(range(g))
     assert json.loads(meta["best"]) == best(d)
-    assert f"after {g} generations" in out
+    assert f"after {g} generation{'s' if g != 1 else ''} ->" in out
     # the printed command, as printed (plus the display options), finishes the run
     argv = shlex.split(cmd)[1:] + ["--no-render", "--no-progress"]
     r = animata(*argv)

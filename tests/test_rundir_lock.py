@@ -54,6 +54,7 @@ def test_second_acquire_refused_naming_the_live_pid(tmp_path):
     assert rundir_lock.holder(tmp_path) is None
 
 
+@pytest.mark.slow
 def test_release_lets_the_next_process_in(tmp_path):
     h = rundir_lock.acquire(tmp_path, "first")
     code = ("import sys; from animata.run import lock as rundir_lock; from animata.errors import UserError\n"

@@ -221,20 +221,52 @@ def test_obstacle_course_needs_sight_and_its_held_out_placements_are_new():
 
 
 def test_obstacle_course_defaults_to_the_fitness_that_met_its_bar_and_the_command_line_wins():
-    """The course's [config] sets V toward the destination over 5-s windows and the mean arrival
+    """The course's [fitness] sets V toward the destination over 5-s windows and the mean arrival
     factor (docs/results.md, "Propulsion toward the destination"), under every preset; `--set`
     still wins, and the paper's own obstacle world keeps eq. (11)-(13) as written."""
     course = scenario_mod.load("obstacle-course").config
     want = {"propulsion_window": 5.0, "propulsion_axis": "destination", "arrival_weight": 3.0,
             "arrival_measure": "mean"}
-    for preset in config.PRESETS:
-        ep = config.build(preset, scenario_defaults=course).episode
-        assert {k: getattr(ep, k) for k in want} == want, preset
-    ep = config.build("quick", overrides={"episode": {"propulsion_axis": "optical", "arrival_weight": 0.0}},
-                      scenario_defaults=course).episode
-    assert (ep.propulsion_axis, ep.arrival_weight, ep.propulsion_window) == ("optical", 0.0, 5.0)
-    ep = config.build("quick", scenario_defaults=scenario_mod.load("obstacle").config).episode
-    assert (ep.propulsion_axis, ep.arrival_weight, ep.propulsion_window) == ("optical", 0.0, 0.0)
+    for preset in (None, *config.PRESETS):
+        fit = config.build(preset, scenario_defaults=course).fitness
+        assert {k: getattr(fit, k) for k in want} == want, preset
+    fit = config.build("quick", overrides={"fitness": {"propulsion_axis": "optical", "arrival_weight": 0.0}},
+                       scenario_defaults=course).fitness
+    assert (fit.propulsion_axis, fit.arrival_weight, fit.propulsion_window) == ("optical", 0.0, 5.0)
+    fit = config.build("quick", scenario_defaults=scenario_mod.load("obstacle").config).fitness
+    assert (fit.propulsion_axis, fit.arrival_weight, fit.propulsion_window) == ("optical", 0.0, 0.0)
+
+
+def test_a_preset_on_the_command_line_wins_over_the_scenarios_controller_but_not_its_fitness():
+    """Precedence, lowest first: defaults, the scenario's recipe, --preset, --config, --set. The
+    course asks for ann.light_gain = 8; `--preset literal` is the literal controller there too
+    (it ran gain 8 when the scenario came after the preset), and no preset leaves the course's 8.
+    Presets hold no fitness key, so the course's [fitness] stays (checked above)."""
+    course = scenario_mod.load("obstacle-course").config
+    assert course["ann"] == {"light_gain": 8.0}
+    lit = config.build("literal", scenario_defaults=course)
+    assert (lit.ann.light_gain, lit.ann.inputs, lit.cpg.posture, lit.cpg.phase_synapses) == (1.0, "raw", 0.0, False)
+    assert config.build(None, scenario_defaults=course).ann.light_gain == 8.0
+    assert config.build("quick", scenario_defaults=course).ann.light_gain == 8.0  # quick is a budget only
+    assert config.build("literal", overrides={"ann": {"light_gain": 3.0}}, scenario_defaults=course).ann.light_gain == 3.0
+    assert all("fitness" not in p for p in config.PRESETS.values())
+    # the shore's second set of phase synapses has nothing to act on in the literal controller
+    shore = config.build("literal", scenario_defaults=scenario_mod.load("shore").config)
+    assert shore.cpg.medium_synapses is False and shore.cpg.phase_synapses is False
+
+
+def test_a_scenario_gives_its_fitness_in_its_own_table_or_in_the_old_place(tmp_path):
+    """[fitness] in a scenario file, and the same keys under [config.episode] (where scenarios
+    wrote them before the [fitness] section existed), give the same config."""
+    text = (Path(scenario_mod.__file__).parent.parent / "scenarios" / "obstacle-course.toml").read_text()
+    text = text[:text.index("[config.run]")]  # the recipe's budget tables (one [config.episode] among them) off
+    assert "[fitness]" in text and "[config.episode]" not in text
+    old = text.replace("[fitness]", "[config.episode]")
+    (tmp_path / "old.toml").write_text(old.replace("arrival_weight = 3.0", "arrival_weight = 3.0\nswarm_fitness = \"weakest\""))
+    (tmp_path / "new.toml").write_text(text.replace("arrival_weight = 3.0", "arrival_weight = 3.0\ncreatures = \"weakest\""))
+    a = config.build(None, scenario_defaults=scenario_mod.load(str(tmp_path / "old.toml")).config)
+    b = config.build(None, scenario_defaults=scenario_mod.load(str(tmp_path / "new.toml")).config)
+    assert a == b and a.fitness.creatures == "weakest" and a.fitness.propulsion_window == 5.0
 
 
 def test_obstacle_course_near_is_the_course_with_a_destination_brighter_near_by():
@@ -271,6 +303,8 @@ def test_water_density_scales_the_buoyancy_and_is_validated(creature):
     lift = {}
     for rho in (1000.0, 950.0):
         data = tomllib.loads(text)
+        # buoyancy alone: the reactive model would add the added mass's response to the imbalance
+        data["water"] = {"model": "resistive"}
         if rho != 1000.0:
             data["world"]["water_density"] = rho
         w = build_world(scenario_mod.parse(data, "t"), creature)

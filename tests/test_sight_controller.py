@@ -83,7 +83,7 @@ def handset(cfg, world, bend: float, waves: float = 0.0, walk: bool = False, g: 
     else:
         for k, i in enumerate(spine):
             swing(i, 2 * np.pi * waves * k / len(spine))
-    return lay.constant_genome(out, np.concatenate([c, s]), cfg.ann.temperature)
+    return lay.constant_genome(out, np.concatenate([c, s]))
 
 
 @pytest.mark.parametrize("scenario, bend, steps", [("ground", 0.15, 600), ("water", 0.5, 300)])
@@ -118,6 +118,7 @@ def test_a_handset_phase_coupling_makes_a_head_to_tail_wave_that_swims():
     assert analyze_trajectory(still, world.model)["creatures"][0]["body_wave"]["wave"] == "standing"
 
 
+@pytest.mark.slow
 def test_random_genomes_see_the_light_ten_times_more_than_the_literal_controller():
     """Generation 0 (the same random draw for both controllers): seeing minus blind, the heading
     after 5 s differs at least 10x more, and by a median of at least 5 deg."""

@@ -10,6 +10,8 @@ import time
 
 import pytest
 
+pytestmark = pytest.mark.slow
+
 ANIMATA = [sys.executable, "-m", "animata"]
 HAS_LOCK_MODULE = importlib.util.find_spec("animata.run.lock") is not None
 

@@ -5,6 +5,8 @@ from animata import config
 from animata.analysis.steering import markdown, steering_row
 from animata.run import evolve
 
+pytestmark = pytest.mark.slow
+
 
 @pytest.mark.parametrize("gain", [1.0, 8.0])
 def test_blind_creature_cannot_tell_pattern_c_from_d(tmp_path, gain):

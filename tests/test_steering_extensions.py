@@ -151,7 +151,9 @@ def test_a_scenario_sets_its_own_config_defaults_and_the_command_line_wins(tmp_p
     path = tmp_path / "swarm-gain3.toml"
     path.write_text(src.replace('name = "swarm"', 'name = "swarm-gain3"') + "\n[config.ann]\nlight_gain = 3.0\n")
     swarm, ground, own = scenario_mod.load("swarm"), scenario_mod.load("ground"), scenario_mod.load(str(path))
-    assert swarm.config == {} and ground.config == {} and own.config == {"ann": {"light_gain": 3.0}}
+    # the built-in scenarios' [config] is their recipe's budget (and the swarm's physics), no controller key
+    assert "ann" not in swarm.config and "ann" not in ground.config
+    assert own.config["ann"] == {"light_gain": 3.0}
     assert config.build("quick", scenario_defaults=own.config).ann.light_gain == 3.0
     assert config.build("quick", scenario_defaults=ground.config).ann.light_gain == config.ANNSection().light_gain
     given = config.build("quick", overrides={"ann": {"light_gain": 2.0}}, scenario_defaults=own.config)

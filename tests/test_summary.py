@@ -36,6 +36,7 @@ def _printed(stdout: str) -> list[tuple[str, str, str, str]]:
                       r" +final heading error (\S+) deg", stdout, re.M)
 
 
+@pytest.mark.slow
 def test_summary_numbers_equal_analyze_json(run):
     out, stdout = run
     best, base = _analyze(out), _analyze(out, "--genome", "generation0")
@@ -63,6 +64,7 @@ def test_summary_numbers_equal_analyze_json(run):
     assert f"open: nothing rendered; write the products with: animata render {out}" in stdout
 
 
+@pytest.mark.slow
 def test_render_ends_with_the_summary_and_each_product_once(run):
     out, _ = run
     r = animata("render", out, "--no-video", "--force")

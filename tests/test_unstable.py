@@ -48,6 +48,7 @@ def test_diverging_individuals_get_minus_inf(unstable):
     assert np.all(np.isfinite(res.fitness[~res.unstable]))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("optimizer", ["ga", "cmaes"])
 def test_run_completes_and_counts_unstable(unstable, optimizer, tmp_path):
     cfg_file, creature = unstable

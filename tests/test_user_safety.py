@@ -5,8 +5,8 @@
 - Ctrl-C or SIGTERM during a render leaves the previous products byte for byte; an incomplete product (as an
   older version or a crash left it) is re-rendered without --force, complete ones are kept;
 - SIGTERM inside a very long generation stops within 5 s and says truthfully that nothing was saved;
-- instability is never missed: a start at x = 1e12 m (MuJoCo resets it at DOF 0) and a NaN genome
-  are unstable; analyze prints the replay's own fitness beside the stored one and flags a mismatch;
+- instability is never missed: a NaN genome is unstable (a start at x = 1e12 m, where MuJoCo resets
+  it at DOF 0, is refused before the first generation); analyze prints the replay's own fitness beside the stored one and flags a mismatch;
 - a creature file's <option> gives one warning in our words, not MuJoCo's attach conflict.
 - a reader that goes away (`animata scenarios | head -1`) ends it with exit 141, no traceback.
 """
@@ -24,6 +24,8 @@ import time
 from pathlib import Path
 
 import pytest
+
+pytestmark = pytest.mark.slow
 
 ROOT = Path(__file__).resolve().parents[1]
 SNAKE = ROOT / "examples" / "creatures" / "snake.xml"
@@ -133,6 +135,7 @@ def rendered_run(tmp_path_factory) -> Path:
     return d
 
 
+@pytest.mark.rendering
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["ctrl_c", "sigterm"])
 def test_ctrl_c_during_render_leaves_the_old_products_intact(rendered_run, tmp_path, sig):
     """Ctrl-C, or SIGTERM (kill, timeout, a scheduler), while the video is encoded: the temporary
@@ -166,6 +169,7 @@ def test_ctrl_c_during_render_leaves_the_old_products_intact(rendered_run, tmp_p
         {k: v for k, v in before.items() if not k.startswith(("best.", "viewer.", "plots/"))}
 
 
+@pytest.mark.rendering
 def test_render_that_cannot_write_keeps_the_old_products(rendered_run, tmp_path):
     """A disk that takes no more (a file-size limit: writes past 100 kB fail with EFBIG, as they
     would with ENOSPC): every product too large to write keeps its old bytes, no temp file stays."""
@@ -192,6 +196,7 @@ def test_render_that_cannot_write_keeps_the_old_products(rendered_run, tmp_path)
     assert all(integrity.png_complete(f) for f in (d / "plots").glob("*.png"))
 
 
+@pytest.mark.rendering
 def test_incomplete_products_are_redone_without_force_complete_ones_kept(rendered_run, tmp_path):
     d = tmp_path / "run"
     shutil.copytree(rendered_run, d)
@@ -209,6 +214,7 @@ def test_incomplete_products_are_redone_without_force_complete_ones_kept(rendere
     one_line_refusal(animata("render", d, "--quiet"), "refusing to overwrite")
 
 
+@pytest.mark.rendering
 def test_integrity_checks_tell_complete_from_truncated(rendered_run):
     from animata.render import integrity
     d = rendered_run
@@ -251,15 +257,14 @@ def test_signal_inside_a_long_generation_stops_within_5_s(sig, tmp_path):
 
 
 # -- 4. instability ------------------------------------------------------------------------
-def test_start_at_1e12_m_is_unstable(tmp_path):
+def test_start_at_1e12_m_is_refused_before_the_first_generation(tmp_path):
+    # it once ran, every individual reset by MuJoCo at DOF 0 (best -inf); now no generation is spent on it
     sc = tmp_path / "far.toml"
     sc.write_text('name = "far"\n[[patterns]]\nstart = [1e12, 0.0]\nlights = [{ pos = [1.0, 0.0, 0.1] }]\n')
     d = tmp_path / "run"
     r = animata("evolve", sc, *TINY, "--generations", "1", "--out", d)
-    assert r.returncode == 0, r.stderr
-    with (d / "history.csv").open() as fh:
-        row = next(csv.DictReader(fh))
-    assert int(row["unstable"]) == 4 and row["best"] == "-inf"
+    one_line_refusal(r, "'patterns[0].start' = [1000000000000.0, 0.0] is outside the world")
+    assert not d.exists()
 
 
 @pytest.fixture(scope="module")

@@ -21,7 +21,7 @@ import numpy as np
 import pytest
 
 pytest.importorskip("mujoco_warp")
-pytestmark = pytest.mark.xdist_group("warp")
+pytestmark = [pytest.mark.xdist_group("warp"), pytest.mark.warp]
 
 ROOT = Path(__file__).resolve().parents[1]
 ROOT_TOL_M = 5e-3  # root position, first second
@@ -30,7 +30,8 @@ JOINT_TOL_RAD = 0.06  # joint angles, first second
 
 @pytest.fixture(scope="module")
 def warp_cache(tmp_path_factory) -> Path:
-    cache = Path(os.environ.get("ANIMATA_TEST_WARP_CACHE") or tmp_path_factory.mktemp("warp-cache"))
+    # one folder for the session's Warp test files: the engine initialises Warp once per process
+    cache = Path(os.environ.get("ANIMATA_TEST_WARP_CACHE") or tmp_path_factory.getbasetemp() / "warp-cache")
     os.environ["ANIMATA_WARP_CACHE"] = str(cache)  # read by the engine's first wp.init()
     return cache
 
@@ -132,6 +133,50 @@ def test_water_forces_match_the_c_engines_model(warp_cache):
     scale = np.abs(ref).max()
     assert scale > 0.1  # buoyancy and drag of a real state, not zeros
     np.testing.assert_allclose(got, ref, atol=2e-4 * scale)
+
+
+def test_reactive_water_forces_match_the_c_engines_model(warp_cache):
+    """The reactive model (animata.world.reactive) on the device against the C engine's: three control
+    periods of a moving, half-submerged body, so that the history (accelerations, momenta) counts."""
+    import mujoco
+    from animata.evaluate.warp.engine import init_warp
+    from animata.evaluate.warp.fluids import DeviceFluid
+    from animata.world.fluids import fluids
+    wp = init_warp()
+    import mujoco_warp as mjw
+    cfg, world = _world("water")
+    world.scenario.water_model = "reactive"
+    m = world.model
+    d = mujoco.MjData(m)
+    rng = np.random.default_rng(7)
+    d.qpos[:] = world.initial_qpos(0)
+    d.qpos[world.root_qpos[0] + 2] = world.scenario.water_surface
+    d.qvel[:] = rng.normal(0.0, 0.5, m.nv)
+    water, air = fluids(world)
+    assert water.reactive is not None and water.reactive.t_elem.size == 1
+    water.reset()
+    with wp.ScopedDevice("cpu"):
+        mm = mjw.put_model(m)
+        dev = DeviceFluid(water, air, m)
+        for period in range(3):
+            mujoco.mj_forward(m, d)
+            ref = water.forces(d.geom_xpos[None], d.geom_xmat[None], d.xpos[None], d.cvel[None],
+                               d.subtree_com[None], xipos=d.xipos[None])[0]
+            dd = mjw.put_data(m, d, nworld=1, nconmax=64, njmax=256)
+            mjw.forward(mm, dd)
+            if period == 0:
+                dev.reset()
+            dev.apply(dd, 1)
+            got = dd.xfrc_applied.numpy()[0]
+            scale = np.abs(ref).max()
+            assert scale > 0.1
+            np.testing.assert_allclose(got, ref, atol=2e-4 * scale)
+            d.xfrc_applied[:] = ref
+            d.ctrl[:] = rng.uniform(-1.0, 1.0, m.nu)
+            for _ in range(world.substeps):
+                mujoco.mj_step(m, d)
+    # the history mattered: the third period's reactive force is not the first period's (none)
+    assert np.abs(water.reactive.F_prev).max() > 1e-3
 
 
 def test_an_unstable_genome_is_flagged(warp_cache):

@@ -72,10 +72,11 @@ def bearing_world(world: World, yaws_deg: list[float], brightness: float = 1.0, 
 
 
 def simulate(world: World, cfg: Config, genomes: np.ndarray, yaws_deg: list[float], steps: int,
-             blind: bool, nthread: int = 0) -> dict:
+             blind: bool, nthread: int = 0, brightness: float = 1.0, distance: float = 100.0) -> dict:
     """Run every genome at every start yaw, seeing (and blind, if `blind`). Arrays are indexed
-    [vision (0 seeing, 1 blind), genome, yaw, time]."""
-    w = bearing_world(world, yaws_deg)
+    [vision (0 seeing, 1 blind), genome, yaw, time]. The light: `brightness` (-1: an obstacle's
+    negative light), `distance` m ahead at yaw 0."""
+    w = bearing_world(world, yaws_deg, brightness, distance)
     genomes = np.asarray(genomes, dtype=np.float64)
     n_g, n_y = len(genomes), len(yaws_deg)
     views = 2 if blind else 1

@@ -18,6 +18,7 @@ from pathlib import Path
 
 from animata.analysis.gait import analyze_trajectory
 from animata.analysis.variants import replay_variant
+from animata.control.ann import TEMPERATURE
 from animata.run.rundir import RunDir
 from animata.world import scenario as scenario_mod
 
@@ -39,7 +40,7 @@ def steering_row(run: Path) -> dict:
     cfg, best = RunDir(run).load()
     n_pat = len(scenario_mod.load(cfg.run.scenario).patterns)
     row = {"run": str(run), "scenario": cfg.run.scenario, "light_gain": cfg.ann.light_gain,
-           "posture": cfg.cpg.posture, "temperature": cfg.ann.temperature,
+           "posture": cfg.cpg.posture, "temperature": TEMPERATURE,
            "best_fitness": best["fitness"], "generation": best.get("generation"), "patterns": []}
     for p in range(n_pat):
         per = {}

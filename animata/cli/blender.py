@@ -38,11 +38,27 @@ def run(args) -> int:
     glb = args.glb or run_dir / "best.glb"
     if not glb.is_file():
         raise UserError(f"no {glb}: write it first with `animata render {run_dir} --no-video`")
+    from animata.cli.render import _check_writable
+    from animata.render.blender import glb_summary, last_frame
+    from animata.render.integrity import glb_complete
+    if not glb_complete(glb):  # before any JSON parser sees it
+        raise UserError(f"{glb} is not a whole glTF binary (.glb): write it with `animata render {run_dir} --no-video`")
+    try:
+        summary = glb_summary(glb)
+    except UserError:
+        raise
+    except Exception as e:  # noqa: BLE001 - a glb that is whole yet not ours: one line
+        raise UserError(f"{glb}: not an animata glTF ({type(e).__name__}: {' '.join(str(e).split())[:200]})") from None
     find_blender()  # one line on how to get it, before anything else
     try:
         w, h = (int(v) for v in args.size.lower().split("x"))
     except ValueError:
         raise UserError(f"--size must look like 640x480, got {args.size!r}") from None
+    if not (16 <= w <= 7680 and 16 <= h <= 4320):
+        raise UserError(f"--size must be between 16x16 and 7680x4320, got {w}x{h}")
+    last = last_frame(summary)
+    if args.frame is not None and not 0 <= args.frame <= last:
+        raise UserError(f"--frame must be in 0-{last} (the episode's frames), got {args.frame}")
     blend = args.blend or run_dir / "best.blend"
     still = (run_dir / "blender.png" if args.still is True else args.still) if args.still else None
     existing = [str(p) for p in (blend, still) if p is not None and Path(p).exists()]
@@ -50,6 +66,11 @@ def run(args) -> int:
         raise UserError(f"refusing to overwrite {', '.join(existing)} (use --force)")
     if args.frame_step < 1:
         raise UserError(f"--frame-step must be >= 1, got {args.frame_step}")
+    for target in (blend, still):  # a read-only run: one line, before Blender starts
+        if target is not None:
+            _check_writable(Path(target).resolve().parent, Path(target).resolve())
+    if args.frames is not None:
+        _check_writable(Path(args.frames).resolve(), Path(args.frames).resolve())
     rep = run_blender(glb, blend=blend, still=still, still_frame=args.frame, frames_dir=args.frames,
                       frame_step=args.frame_step, size=(w, h), engine=args.engine)
     if args.json:

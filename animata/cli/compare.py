@@ -33,7 +33,7 @@ def add_parser(sub) -> None:
 
 
 def run(args) -> int:
-    from animata.compare import json_text, parse_list, run_compare, table_text
+    from animata.analysis.compare import json_text, parse_list, run_compare, table_text
     from animata.progress import mode
     optimizers = parse_list(args.optimizers, "optimizers")
     seeds = parse_list(args.seeds, "seeds", int)

@@ -9,6 +9,8 @@ from animata.errors import UserError
 
 
 def add_parser(sub) -> None:
+    from animata.evaluate.base import ENGINES  # the names only: no engine, no optimizer is imported here
+    from animata.evolve.registry import OPTIMIZERS
     p = sub.add_parser("evolve", help="evolve a creature in a scenario and render the best")
     p.add_argument("scenario", help="scenario name (see 'animata scenarios') or a scenario .toml file")
     p.add_argument("--preset", help="paper (Tables 3-5, the default), quick (a few minutes), literal or paper-literal "
@@ -28,12 +30,12 @@ def add_parser(sub) -> None:
     p.add_argument("--extra-weight", action="append", type=float, default=[], metavar="W",
                    help="what each --extra-scenario's fitness is multiplied by, in order (run.extra_weights; "
                         "default 1 each)")
-    p.add_argument("--optimizer", choices=["ga", "cmaes"])
-    p.add_argument("--engine", choices=["local", "ray", "warp"],
+    p.add_argument("--optimizer", choices=list(OPTIMIZERS))
+    p.add_argument("--engine", choices=list(ENGINES),
                    help="local: MuJoCo on all cores (default); ray: a Ray cluster; warp: MuJoCo Warp on one device "
                         "(pip install 'animata[warp]')")
     p.add_argument("--device", help="with --engine warp: cuda:0, cuda:N or cpu (default: a GPU if any, else cpu)")
-    p.add_argument("--address", default=os.environ.get("ANIMATA_RAY_ADDRESS"),
+    p.add_argument("--address", default=None,
                    help="Ray cluster address (with --engine ray; default $ANIMATA_RAY_ADDRESS, else a Ray of its own)")
     p.add_argument("--out", metavar="DIR", help="run directory (default: runs/SCENARIO)")
     p.add_argument("--resume", action="store_true", help="continue the run in --out from its checkpoint")
@@ -82,6 +84,11 @@ def overrides_from(args) -> dict:
     if getattr(args, "extra_weight", None):
         o["run"]["extra_weights"] = list(args.extra_weight)
     for section, vals in parse_set(getattr(args, "set", [])).items():
+        for key, v in vals.items():  # --set run.scenario="water" beside the positional ground: which one?
+            if key in o.get(section, {}) and o[section][key] != v:
+                raise UserError(f"--set {section}.{key}={v!r} contradicts {o[section][key]!r} given by "
+                                f"{'the SCENARIO argument' if (section, key) == ('run', 'scenario') else 'its own option'}; "
+                                "give it once")
         o.setdefault(section, {}).update(vals)
     return o
 
@@ -97,7 +104,13 @@ def run(args) -> int:
     if not args.resume:  # a resumed run uses its own copy of a scenario file and its stored config
         defaults = scenario_mod.load(args.scenario).config  # unknown scenario: refused before anything is written
     overrides = overrides_from(args)
-    cfg = config.build(args.preset or "paper", args.config, overrides, scenario_defaults=defaults)
+    cfg = config.build(args.preset, args.config, overrides, scenario_defaults=defaults)  # None: no preset given
+    # an option for another engine would be ignored without a word: refused (a resume keeps its engine)
+    engine_known = not args.resume or args.engine is not None
+    if args.device is not None and cfg.run.engine != "warp" and engine_known:
+        raise UserError(f"--device {args.device} is for --engine warp; this run uses --engine {cfg.run.engine}")
+    if args.address is not None and cfg.run.engine != "ray" and engine_known:
+        raise UserError(f"--address {args.address} is for --engine ray; this run uses --engine {cfg.run.engine}")
     if cfg.run.engine == "warp":  # not installed: one line, before anything is written
         from animata.evaluate import warp
         warp.require()
@@ -115,10 +128,11 @@ def run(args) -> int:
     from animata.run import lock as rundir_lock
     res = evolve(cfg, out, resume=args.resume, force=args.force, progress=not args.no_progress,
                  log=lambda s: print(s, file=sys.stderr), explicit=explicit, keep_lock=True,
-                 ray_address=args.address if cfg.run.engine == "ray" else None)
+                 ray_address=(args.address or os.environ.get("ANIMATA_RAY_ADDRESS")) if cfg.run.engine == "ray" else None)
     try:  # the final render runs under the run's lock too
         if res.generations:
-            print(f"best fitness {res.best_fitness:.6g} after {res.generations} generations -> {out}")
+            print(f"best fitness {res.best_fitness:.6g} after {res.generations} "
+                  f"generation{'s' if res.generations != 1 else ''} -> {out}")
         else:
             print(f"no generation completed -> {out}")
         if res.interrupted:

@@ -7,6 +7,7 @@ import os
 import signal
 import sys
 
+from animata import __version__
 from animata.errors import UserError
 
 # subcommand -> module in animata.cli
@@ -21,6 +22,8 @@ COMMANDS = {
     "model": "model",
     "scenarios": "scenarios",
     "status": "status",
+    "study": "study",
+    "zoo": "zoo",
 }
 
 
@@ -33,6 +36,7 @@ class _Parser(argparse.ArgumentParser):
 
 def parser() -> argparse.ArgumentParser:
     p = _Parser(prog="animata", description="Virtual creatures that learn to move, rendered as animation.")
+    p.add_argument("--version", action="version", version=f"animata {__version__}")
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
     for name, mod in COMMANDS.items():
         try:
@@ -89,12 +93,24 @@ class _Signals:
         return code
 
 
+def _zoo_arguments(args) -> None:
+    """`zoo:NAME` where a run folder or a genome is expected: the entry's folder (animata/zoo)."""
+    from animata import zoo
+    for attr in ("run_dir", "init_from"):
+        if zoo.is_zoo(getattr(args, attr, None)):
+            setattr(args, attr, str(zoo.resolve(getattr(args, attr))))
+    if getattr(args, "dir", None) is not None and zoo.is_zoo(str(args.dir)):
+        args.zoo_entry = str(args.dir)[len(zoo.PREFIX):]
+        args.dir = zoo.resolve(str(args.dir))
+
+
 def main(argv: list[str] | None = None) -> int:
     args = parser().parse_args(argv)
     # evolve's generations take SIGINT and SIGTERM over themselves (animata/run/loop.py), report
     # what they saved and give these handlers back after
     with _Signals() as sig:
         try:
+            _zoo_arguments(args)
             code = int(args.func(args) or 0)
         except UserError as e:
             print(f"animata: error: {e}", file=sys.stderr)

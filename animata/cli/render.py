@@ -16,7 +16,10 @@ def add_parser(sub) -> None:
     p = sub.add_parser("render", help="render a run: MP4 video, HTML viewer, glTF (.glb), plots",
                        description="Replay the best genome of the run in DIR and write its animations. "
                                    "Defaults go into DIR: best.mp4, viewer.html, best.glb, plots/*.png.")
-    p.add_argument("dir", metavar="DIR", type=Path, help="run directory (from `animata evolve`)")
+    p.add_argument("dir", metavar="DIR", type=Path, help="run directory (from `animata evolve`), or zoo:NAME")
+    p.add_argument("--out", type=Path, metavar="DIR2", help="write every product into DIR2 instead of DIR (needed for "
+                   "zoo:NAME: the entry is copied there as a run folder, and with Blender installed its best.blend "
+                   "is made too)")
     p.add_argument("--pattern", type=int, default=0, metavar="K", help="light pattern to replay (default 0)")
     p.add_argument("--video", type=Path, metavar="PATH", help=f"MP4 path (default DIR/{DEFAULTS['video']})")
     p.add_argument("--html", type=Path, metavar="PATH", help=f"viewer path (default DIR/{DEFAULTS['html']})")
@@ -69,6 +72,20 @@ def run(args) -> int:
     if not run_dir.is_dir():
         raise UserError(f"{run_dir} is not a run directory")
     cfg, _ = RunDir(run_dir).load()  # not a run: refused before anything else
+    entry = getattr(args, "zoo_entry", None)
+    if entry is not None:
+        if args.out is None:
+            raise UserError(f"zoo:{entry} ships inside animata: give --out DIR for its products")
+        from animata import zoo
+        _check_writable(Path(args.out).resolve(), Path(args.out).resolve())
+        run_dir = zoo.materialize(entry, Path(args.out))
+    elif args.out is not None:
+        out = Path(args.out).resolve()
+        _check_writable(out, out)
+        out.mkdir(parents=True, exist_ok=True)
+        for k, name in DEFAULTS.items():
+            if getattr(args, k) is None:
+                setattr(args, k, out / name)
     vopts, steps, patterns = video_options(cfg, run_dir, **{k: getattr(args, k) for k in VIDEO_ARGS})
     # absolute paths: render_products reads relative ones as relative to the run directory
     paths = {k: (Path(getattr(args, k)).resolve() if getattr(args, k) is not None else p)
@@ -82,8 +99,27 @@ def run(args) -> int:
         if frames_dir.is_dir() and any(frames_dir.iterdir()) and not args.force:
             raise UserError(f"refusing to overwrite {frames_dir} (use --force)")
         vopts["frames_dir"] = frames_dir
-    return _render(run_dir, paths, args.pattern, steps, patterns, vopts, args.force, not args.quiet,
-                   bool(getattr(args, "skin", True)), summary=True)
+    rc = _render(run_dir, paths, args.pattern, steps, patterns, vopts, args.force, not args.quiet,
+                 bool(getattr(args, "skin", True)), summary=True)
+    if entry is not None and rc == 0 and paths.get("gltf") is not None:
+        _blend(Path(paths["gltf"]), run_dir / "best.blend", args.force)
+    return rc
+
+
+def _blend(glb: Path, blend: Path, force: bool) -> None:
+    """The Blender scene beside a zoo entry's products, where Blender is installed."""
+    from animata.errors import UserError
+    from animata.render.blender import find_blender, run_blender
+    try:
+        find_blender()
+    except UserError as e:
+        print(f" blender: skipped ({e})")
+        return
+    if blend.exists() and not force:
+        print(f" blender: kept {blend} (use --force to redo it)")
+        return
+    rep = run_blender(glb, blend=blend)
+    print(f" blender: {rep.get('blend', blend)}")
 
 
 def render_defaults(run_dir: Path, force: bool = False, progress: bool = True) -> int:

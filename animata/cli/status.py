@@ -20,7 +20,7 @@ def add_parser(sub) -> None:
 def text(s: dict) -> str:
     from animata.progress import duration
     best = (f"best {s['best']:.6g} (generation {s['best_generation']})" if s["best"] is not None
-            and math.isfinite(s["best"]) else "no best yet")
+            and math.isfinite(s["best"]) else s["best_error"] if s.get("best_error") else "no best yet")
     lines = [f"{s['run_dir']}: {s['scenario']}, {s['optimizer']}: {s['generations_done']} of {s['generations']} "
              f"generations done, {best}"]
     if s["seconds_per_generation"] is not None:

@@ -13,6 +13,7 @@ import math
 from pathlib import Path
 
 from animata.analysis.report import analyze_run, json_ready
+from animata.errors import UserError
 from animata.run.rundir import GENERATION0, PRODUCTS, SUMMARY, RunDir
 
 
@@ -62,12 +63,21 @@ def collect(run_dir: Path, progress: bool = True) -> dict:
     try:
         data = {"run_dir": str(run_dir), "scenario": cfg.run.scenario, "generation": best["generation"],
                 "fitness": json_ready(best["fitness"]), "best": side("best")}
-        if has_g0:
-            base = run.genome_record("generation0")
-            data["generation0"] = {"fitness": json_ready(base["fitness"]), "patterns": side("generation0")}
+        if has_g0:  # a damaged baseline loses the baseline's rows only, said in its place
+            try:
+                base = run.genome_record("generation0")
+                data["generation0"] = {"fitness": json_ready(base["fitness"]), "patterns": side("generation0")}
+            except (UserError, ValueError, KeyError, IndexError, TypeError) as e:
+                data["generation0_error"] = f"{run / GENERATION0}: {_why(e)}"
     finally:
         bar.close()
     return data
+
+
+def _why(e: Exception) -> str:
+    if isinstance(e, ValueError) and type(e).__name__ == "JSONDecodeError":
+        return f"not valid JSON (truncated or corrupt: {e})"
+    return f"{type(e).__name__}: {e}" if not isinstance(e, UserError) else str(e)
 
 
 def _f(v, fmt: str, unit: str = "") -> str:
@@ -128,6 +138,8 @@ def text(data: dict, open_: list[str] | None = None) -> str:
         ratio = f", x{fb / f0:.3g}" if fb is not None and f0 and f0 > 0 else ""
         head += f" (generation 0's best {_f(f0, '.5g')}{ratio})"
     lines = [head]
+    if data.get("generation0_error"):
+        lines.append(f"  (generation 0's best not analysed: {data['generation0_error']})")
     if data["best"] and data["best"][0].get("creatures"):
         lines.append(f"  ({data['best'][0]['creatures']} creatures: their gaits, mean speed, displacement and heading "
                      f"error, contacts summed)")
@@ -146,13 +158,16 @@ def summarize(run_dir: Path, products: dict | None = None, write: bool = True, p
     """The closing summary's text (written as summary.json too, with write); a run that cannot
     be analysed gets one line saying why instead of the metrics."""
     import json
-    from animata.errors import UserError
     try:
         data = collect(run_dir, progress)
     except (UserError, ValueError, KeyError, IndexError) as e:
-        return (f"what emerged: not analysed ({type(e).__name__}: {e})\n"
+        return (f"what emerged: not analysed ({_why(e)})\n"
                 + "\n".join(["open:"] + open_lines(run_dir, products)))
+    out = text(data, open_lines(run_dir, products))
     if write:
         from animata.storage import atomic_write_text
-        atomic_write_text(Path(run_dir) / SUMMARY, json.dumps(data, indent=2) + "\n")
-    return text(data, open_lines(run_dir, products))
+        try:
+            atomic_write_text(Path(run_dir) / SUMMARY, json.dumps(data, indent=2) + "\n")
+        except OSError as e:  # a full disk, a read-only run rendered elsewhere: the summary is still printed
+            out += f"\n  summary  {Path(run_dir) / SUMMARY} not written ({(e.strerror or str(e)).lower()})"
+    return out

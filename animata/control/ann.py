@@ -1,5 +1,9 @@
 """The ANN of eq. (4)-(5): sigmoid neurons with temperature T, one weight set per row.
 
+T is fixed at 4 (TEMPERATURE): the paper gives no value, and T = 1-2 saturated random genomes'
+outputs and walked worse (docs/paper.md, "Sight steers"; the key ann.temperature is retired,
+docs/retired.md).
+
 Weights are per row (each row is one creature of one simulation), so the forward pass is a
 stacked matrix-vector product. Each row is computed on its own, so a row's result does not
 depend on how many rows are evaluated together (the basis of thread- and engine-independence).
@@ -7,6 +11,8 @@ depend on how many rows are evaluated together (the basis of thread- and engine-
 from __future__ import annotations
 
 import numpy as np
+
+TEMPERATURE = 4.0  # T of eq. (5): every run's value
 
 
 def sigmoid(u: np.ndarray, temperature: float) -> np.ndarray:
@@ -24,13 +30,8 @@ def layer(weights: np.ndarray, inputs: np.ndarray, temperature: float) -> np.nda
     return sigmoid(u, temperature)
 
 
-def forward(layers: list[np.ndarray], inputs: np.ndarray, temperature: float,
-            skip: np.ndarray | None = None) -> np.ndarray:
-    """skip (rows, n_skip): inputs that also reach the last layer directly (ann.light_skip), read
-    there after the hidden neurons' outputs."""
+def forward(layers: list[np.ndarray], inputs: np.ndarray, temperature: float = TEMPERATURE) -> np.ndarray:
     v = inputs
-    for i, w in enumerate(layers):
-        if skip is not None and i == len(layers) - 1 and i > 0:
-            v = np.concatenate([v, skip], axis=1)
+    for w in layers:
         v = layer(w, v, temperature)
     return v

@@ -15,12 +15,7 @@ actuator, torque_i = gear_i * w_i * tanh((y_i - z_i) / scale). It lets evolution
 joint's sign and strength, which the two fixed antagonist groups of the CPG cannot
 (docs/paper.md, "CPG output"). With `phase=True` (config `cpg.phase_synapses`) there are two such
 synapses per DOF, c_i then s_i (all c, then all s), mixing the neuron's output with its quadrature
-so that each joint also gets its own phase (animata/control/cpg.py). With `skip` > 0 (config
-`ann.light_skip`) each output neuron also has one synapse from each sensor's S_L, past the hidden
-layer: its row is (hidden outputs, then S_L of each sensor, then the bias). With `modulation`
-(config `cpg.phase_modulation` > 0) the ANN has one more output q_i per DOF, after the posture
-offsets, that shifts the quadrature synapse to s_i + m (2 q_i - 1): the sensors can change each
-joint's phase, not only its amplitude, rate and posture. With `medium` (config
+so that each joint also gets its own phase (animata/control/cpg.py). With `medium` (config
 `cpg.medium_synapses`) the phase synapses come twice, the land set (c, s) then the water set
 (c, s), and the medium the sensors read selects between them (animata/control/policy.py). With
 `negative` (config `ann.negative_light_input`) each sensor also gives S_L- (eq. 1 over the negative
@@ -33,6 +28,8 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
+
+from animata.control.ann import TEMPERATURE
 
 if TYPE_CHECKING:
     from animata.config import Config
@@ -47,8 +44,6 @@ class Layout:
     motor: bool = True
     posture: bool = False
     phase: bool = False
-    skip: int = 0  # inputs that also reach the output layer directly (ann.light_skip: S_L of each sensor)
-    modulation: bool = False  # one ANN output per DOF shifting the quadrature synapse (cpg.phase_modulation)
     medium: bool = False  # a second set of phase synapses, for the water (cpg.medium_synapses)
     negative: bool = False  # one more input per sensor, S_L- (ann.negative_light_input), after the joints'
 
@@ -58,12 +53,12 @@ class Layout:
 
     @property
     def n_outputs(self) -> int:
-        return (2 + self.posture + self.modulation) * self.n_dof
+        return (2 + self.posture) * self.n_dof
 
     @property
     def shapes(self) -> list[tuple[int, int]]:
         if self.hidden:
-            return [(self.hidden, self.n_inputs + 1), (self.n_outputs, self.hidden + self.skip + 1)]
+            return [(self.hidden, self.n_inputs + 1), (self.n_outputs, self.hidden + 1)]
         return [(self.n_outputs, self.n_inputs + 1)]
 
     @property
@@ -97,13 +92,6 @@ class Layout:
         o = cpg.posture * (2.0 * out[:, 2 * n:3 * n] - 1.0) if self.posture else None
         return g, b, o
 
-    def phase_shift(self, out: np.ndarray, cpg) -> np.ndarray | None:
-        """The quadrature synapses' shift m (2 q_i - 1) (rows, n_dof) from the ANN outputs q_i, or None."""
-        if not self.modulation:
-            return None
-        k = (2 + self.posture) * self.n_dof
-        return cpg.phase_modulation * (2.0 * out[:, k:k + self.n_dof] - 1.0)
-
     def unpack(self, genomes: np.ndarray) -> list[np.ndarray]:
         """(m, n_genes) -> per-layer weights (m, n_out, n_in + 1), views where possible."""
         out, o = [], 0
@@ -112,7 +100,7 @@ class Layout:
             o += r * c
         return out
 
-    def constant_genome(self, outputs: np.ndarray, motor: np.ndarray, temperature: float) -> np.ndarray:
+    def constant_genome(self, outputs: np.ndarray, motor: np.ndarray, temperature: float = TEMPERATURE) -> np.ndarray:
         """A hand-set genome whose ANN ignores its inputs and emits `outputs` (n_outputs,) in (0, 1);
         `motor` is the motor (or phase) synapses. For tests and hand-designed gaits."""
         v = np.clip(np.asarray(outputs, dtype=np.float64), 1e-9, 1 - 1e-9)
@@ -144,7 +132,6 @@ class Layout:
 
 def layout_for(world: "World", cfg: "Config") -> Layout:
     """The controller layout of cfg for the world's creature (its sensors and DOFs)."""
-    skip = world.n_sensors if cfg.ann.light_skip and cfg.ann.hidden else 0
     return Layout(world.n_sensors, world.n_dof, cfg.ann.hidden, cfg.cpg.motor_synapses, cfg.cpg.posture > 0,
-                  cfg.cpg.phase_synapses, skip, cfg.cpg.phase_modulation > 0,
-                  cfg.cpg.phase_synapses and cfg.cpg.medium_synapses, cfg.ann.negative_light_input)
+                  cfg.cpg.phase_synapses, cfg.cpg.phase_synapses and cfg.cpg.medium_synapses,
+                  cfg.ann.negative_light_input)

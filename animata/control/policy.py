@@ -3,7 +3,7 @@ normalised torques, for any number of controller rows (one row = one creature of
 
 The evaluator (animata.evaluate.episode), its replays and the naive reference loop of
 animata.evaluate.bench all step their controllers here, so the inputs (ann.light_gain,
-ann.inputs = centred), the light-skip synapses and the CPG start state cannot drift between them.
+ann.inputs = centred) and the CPG start state cannot drift between them.
 """
 from __future__ import annotations
 
@@ -58,7 +58,7 @@ class Policy:
         self.layout = layout_for(world, cfg)
         neg = self.layout.negative  # a fourth reading, S_L- (ann.negative_light_input), read after the joints
         # per reading: S_L, S_I, S_P (and S_L-, at the light's gain)
-        self.input_gain = np.array([cfg.ann.light_gain, 1.0, cfg.ann.pressure_gain] + [cfg.ann.light_gain] * neg)
+        self.input_gain = np.array([cfg.ann.light_gain, 1.0, 1.0] + [cfg.ann.light_gain] * neg)
         # ann.inputs = centred: each input minus its upright-rest value (S_I = 1, cos(theta_A) = 1)
         self.centred = cfg.ann.inputs == "centred"
         self.input_rest = np.array([0.0, 1.0, 0.0] + [0.0] * neg)
@@ -105,15 +105,11 @@ class Policy:
             inputs = np.concatenate([sensed[..., :3].reshape(n, -1), cos_a, om, sensed[..., 3].reshape(n, -1)], axis=1)
         else:
             inputs = np.concatenate([sensed.reshape(n, -1), cos_a, om], axis=1)
-        skip = sensed[..., 0].reshape(n, -1) if self.layout.skip else None
-        out = ann.forward(weights, inputs, self.cfg.ann.temperature, skip)
+        out = ann.forward(weights, inputs)
         self.last_outputs = out
         g, b, o = self.layout.cpg_parameters(out, self.cfg.cpg)
         if self.layout.phase:
             if self.layout.medium:  # cpg.medium_synapses: S_P (the sensors' or the body's) picks the set
                 motor = self.medium_mix(motor, reading, medium)
-            shift = self.layout.phase_shift(out, self.cfg.cpg)
-            if shift is not None:  # the ANN moves each quadrature synapse s_i (cpg.phase_modulation)
-                motor = np.concatenate([motor[:, :self.layout.n_dof], motor[:, self.layout.n_dof:] + shift], axis=1)
             return self.cpg.step(g, b, rows, o, mix=motor)
         return self.cpg.step(g, b, rows, o) * motor

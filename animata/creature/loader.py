@@ -44,6 +44,21 @@ class CreatureInfo:
     dof_group: list[int] = field(default_factory=list)
 
 
+_NOT_FINITE = {"nan", "inf", "infinity"}
+# (model field, what it is in the file, its object, the count it has one row per): each must be finite
+_FINITE = [("actuator_gear", "the gear", mujoco.mjtObj.mjOBJ_ACTUATOR, "nu"),
+           ("body_mass", "the mass", mujoco.mjtObj.mjOBJ_BODY, "nbody"),
+           ("body_inertia", "the inertia", mujoco.mjtObj.mjOBJ_BODY, "nbody"),
+           ("body_pos", "the pos", mujoco.mjtObj.mjOBJ_BODY, "nbody"),
+           ("geom_size", "the size", mujoco.mjtObj.mjOBJ_GEOM, "ngeom"),
+           ("geom_pos", "the pos", mujoco.mjtObj.mjOBJ_GEOM, "ngeom"),
+           ("geom_friction", "the friction", mujoco.mjtObj.mjOBJ_GEOM, "ngeom"),
+           ("jnt_range", "the range", mujoco.mjtObj.mjOBJ_JOINT, "njnt"),
+           ("jnt_stiffness", "the stiffness", mujoco.mjtObj.mjOBJ_JOINT, "njnt"),
+           ("dof_damping", "the damping", mujoco.mjtObj.mjOBJ_DOF, "nv"),
+           ("dof_armature", "the armature", mujoco.mjtObj.mjOBJ_DOF, "nv")]
+
+
 def _where(path: str | None) -> str:
     return f"creature {path}" if path else f"creature {BUILTIN_NAME}"
 
@@ -103,20 +118,22 @@ def load_creature(path: str | None = None) -> CreatureInfo:
     if path is None:
         xml = builtin_xml()
     else:
+        from animata.storage import read_input
         path = os.fspath(path)
-        if not os.path.isfile(path):
+        if not os.path.lexists(path):
             raise UserError(f"{where}: file not found")
-        try:
-            with open(path, encoding="utf-8") as fh:
-                xml = fh.read()
-        except (OSError, UnicodeDecodeError) as e:
-            raise UserError(f"{where}: cannot read the file ({e})") from None
+        xml = read_input(path, "creature file")  # a regular file of bounded size, UTF-8
     try:
         root_el = ET.fromstring(xml)
     except ET.ParseError as e:
         raise UserError(f"{where}: malformed XML ({e})") from None
     if root_el.tag != "mujoco":
         raise UserError(f"{where}: not an MJCF file (top element <{root_el.tag}>, expected <mujoco>)")
+    for el in root_el.iter():  # before MuJoCo, which compiles gear="nan" with a warning of its own
+        for attr, value in el.attrib.items():
+            if any(tok.lower().lstrip("+-") in _NOT_FINITE for tok in value.split()):
+                label = f" name=\"{el.get('name')}\"" if el.get("name") else ""
+                raise UserError(f"{where}: <{el.tag}{label}> {attr}=\"{value}\": the {attr} is not a finite number")
     try:
         spec = _spec_from(xml, path)
         model = spec.compile()
@@ -126,6 +143,16 @@ def load_creature(path: str | None = None) -> CreatureInfo:
 
     def name(obj, i):
         return mujoco.mj_id2name(model, obj, i) or ""
+
+    # MuJoCo compiles gear="nan" and its kin; the first step would turn them into NaN physics
+    for field_, what, obj, per in _FINITE:
+        if not getattr(model, per):
+            continue
+        vals = np.asarray(getattr(model, field_), dtype=float).reshape(getattr(model, per), -1)
+        bad = np.flatnonzero(~np.isfinite(vals).all(axis=1))
+        if len(bad):
+            label = name(obj, int(bad[0])) or f"#{int(bad[0])}"
+            raise UserError(f"{where}: {what} of '{label}' is not a finite number ({vals[bad[0]].tolist()})")
 
     top = [b for b in range(1, model.nbody) if model.body_parentid[b] == 0]
     if len(top) != 1:

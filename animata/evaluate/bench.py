@@ -209,6 +209,8 @@ def _naive_episode(task) -> tuple[float, float]:
     sites, act = w.sensor_sites[0], w.actuators[0]
     V = L = 0.0
     xfrc = np.zeros((1, m.nbody, 6))
+    if water is not None:
+        water.reset()
     for _ in range(steps):
         pos = d.site_xpos[sites]
         reading, axis = readings(pos, d.site_xmat[sites], lights, water, cfg.sensors.pressure_threshold,

@@ -1,5 +1,6 @@
 """The closed loop, vectorised over a whole batch of simulations: sensors -> ANN -> CPG -> torques
--> physics, with the fitness of eq. (11)-(13) accumulated on the way.
+-> physics, with the fitness terms of eq. (11)-(13) (animata/fitness/terms.py, built from the
+config's [fitness] section) fed every control period on the way.
 
 One simulation = one (individual, start pattern) pair; it may hold several creatures (swarm), which
 share the individual's controller. Rows of the controller arrays are (simulation, creature) pairs.
@@ -80,21 +81,13 @@ def limit_blas_threads(n: int = 1) -> bool:
     return done
 
 
-def destinations(lights: np.ndarray) -> np.ndarray:
-    """(nsim, 3) the destination of each simulation: its brightest positive light, as
-    `animata analyze` picks it (the first of equals); NaN where it has none. lights: (nsim, nl, 5)."""
-    br = lights[..., 3]
-    goal = np.full((len(lights), 3), np.nan)
-    has = (br > 0).any(axis=1)
-    if has.any():
-        pick = np.argmax(np.where(br > 0, br, -np.inf), axis=1)
-        goal[has] = lights[np.arange(len(lights)), pick, :3][has]
-    return goal
+# Kept here for callers that found them in this module.
+destinations = fitness_mod.destinations
 
 
 def propulsion_window_steps(cfg: Config, dt: float) -> int:
-    """Control periods per eq. (11) window (episode.propulsion_window); 1 = the literal sum."""
-    return max(1, int(round(cfg.episode.propulsion_window / dt)))
+    """Control periods per eq. (11) window (fitness.propulsion_window); 1 = the literal sum."""
+    return fitness_mod.window_steps(cfg.fitness.propulsion_window, dt)
 
 
 @dataclass
@@ -104,7 +97,7 @@ class EpisodeResult:
     L: np.ndarray  # (n_individuals, n_patterns, n_creatures) eq. (12)
     unstable: np.ndarray  # (n_individuals,) bool: diverged in any pattern
     # (n_individuals, n_patterns, n_creatures) what each V L is multiplied by: 1 + w a of
-    # episode.arrival_weight, times the crowding factor of episode.crowding_weight; None = eq. (13) exactly
+    # fitness.arrival_weight, times the crowding factor of fitness.crowding_weight; None = eq. (13) exactly
     scale: np.ndarray | None = None
     # With run.extra_scenarios: every world's own result, run.scenario's first; then fitness is the
     # sum of the worlds' fitness and unstable is any world's, while V, L and scale stay run.scenario's.
@@ -117,7 +110,7 @@ class EpisodeResult:
 
     def pattern_fitness(self, swarm: str) -> np.ndarray:
         """(n_individuals, n_patterns): each pattern's share of the fitness under the reading
-        episode.swarm_fitness = swarm (the config the fitness was computed with)."""
+        fitness.creatures = swarm (the config the fitness was computed with)."""
         return fitness_mod.pattern_fitness(self.V, self.L, self.scale, swarm)
 
 
@@ -229,40 +222,25 @@ class Simulator:
         self.ctrl[:] = 0.0
         if self.water is not None or self.air is not None:
             self.xfrc[:] = 0.0
+        if self.water is not None:
+            self.water.reset()  # the reactive forces' history starts over
         b.forward(stage=mujoco.mjtStage.mjSTAGE_VEL)
         static = np.stack([w.lights(p) for p in patterns])  # (n_pat, nl, 5); same count per pattern
         static = np.tile(static, (n_ind, 1, 1))
-        arrival_w = self.cfg.episode.arrival_weight
-        arrival_mean = arrival_w > 0 and self.cfg.episode.arrival_measure == "mean"
-        to_goal = self.cfg.episode.propulsion_axis == "destination"
-        if arrival_w > 0 or to_goal:
-            goal = destinations(static)
-        if arrival_w > 0:
-            d_start = self.destination_distance(goal)
-            if arrival_mean:  # sum over control periods of a, read after each period's physics
-                a_sum = np.zeros((self.nsim, n_cre))
-        crowd_w = self.cfg.episode.crowding_weight if n_cre > 1 else 0.0
-        if crowd_w > 0:  # control periods each creature ends near another (episode.crowding_weight)
-            crowd_n = np.zeros((self.nsim, n_cre))
-            crowd_d = self.cfg.episode.crowding_distance * w.creature.length_m
         # Weights per row: row r = (sim s = i * n_pat + p, creature k) uses individual i.
         row_ind = np.repeat(np.arange(n_ind), n_pat * n_cre)
         weights, self.motor = self.policy.controllers(genomes, row_ind)
         self.policy.reset()
-        V = np.zeros((self.nsim, n_cre))
-        L = np.zeros((self.nsim, n_cre))
+        # the fitness terms of the config's [fitness] section (animata/fitness/terms.py)
+        terms = fitness_mod.build(self.cfg.fitness, n_cre, w.dt)
+        ep = fitness_mod.Episode(n_ind, n_pat, n_cre, w.n_sensors, steps, w.dt, static, self.destination_distance,
+                                 lambda sims: self.xipos[sims][:, w.creature_bodies], w.creature.length_m)
+        fitness_mod.reset(terms, ep)
         unstable = np.zeros(self.nsim, dtype=bool)
         act_idx = w.actuators
         dt = w.dt
         speed_limit2 = (self.cfg.episode.max_speed * w.creature.length_m * dt) ** 2
         parts = split(self.nsim, n_cre, 2 if self.overlap and recorder is None else 1)
-        # Eq. (11) over windows of `window` control periods (episode.propulsion_window); 1 = the
-        # literal per-period sum, computed exactly as before.
-        window = propulsion_window_steps(self.cfg, dt)
-        flat = self.cfg.episode.propulsion_plane == "horizontal"
-        if window > 1:
-            win_pos = np.zeros((self.nsim, n_cre, w.n_sensors, 3))
-            win_axis = np.zeros_like(win_pos)
         # Each part's own rows, as views: the part's arithmetic is the whole batch's, row by row.
         own = [(static[p.sims], [lw[p.rows] for lw in weights], self.motor[p.rows]) for p in parts]
 
@@ -275,7 +253,7 @@ class Simulator:
             self.ctrl[sl][:, act_idx] = torque.reshape(p.n, n_cre, -1)
             if self.water is not None or self.air is not None:
                 apply_forces(self.water, self.air, self.xfrc[sl], self.geom_xpos[sl], self.geom_xmat[sl],
-                             self.xpos[sl], self.cvel[sl], self.subtree_com[sl], self.xipos[sl])
+                             self.xpos[sl], self.cvel[sl], self.subtree_com[sl], self.xipos[sl], rows=sl)
             if recorder is not None:
                 recorder.record(self, t, reading, angle)
             return reading, pos0, axis0
@@ -288,12 +266,8 @@ class Simulator:
                 return e.ids
             return None
 
-        def eq11_axis(pos0, axis0, sims):
-            """What eq. (11) projects on: the optical axes, or the lines to the destination."""
-            return fitness_mod.toward(pos0, goal[sims], axis0) if to_goal else axis0
-
         def account(i: int, t: int, pending, failed) -> None:
-            """Fitness terms of control period t that part i has just stepped."""
+            """The instability checks and the fitness terms of control period t that part i has just stepped."""
             p = parts[i]
             reading, pos0, axis0 = pending
             if failed is not None:
@@ -303,19 +277,7 @@ class Simulator:
             # MuJoCo did not flag: such an individual must not win on a huge finite V.
             jump = ((pos1 - pos0) ** 2).sum(axis=-1).max(axis=(1, 2))
             unstable[p.sims] |= jump > speed_limit2
-            if window <= 1:
-                V[p.sims] += fitness_mod.propulsive_velocity(pos0, pos1, eq11_axis(pos0, axis0, p.sims), dt, flat)
-            else:
-                if t % window == 0:  # a window opens: where the sensors are and face
-                    win_pos[p.sims], win_axis[p.sims] = pos0, eq11_axis(pos0, axis0, p.sims)
-                if (t + 1) % window == 0 or t + 1 == steps:  # it closes (the last one may be short)
-                    V[p.sims] += fitness_mod.propulsive_velocity(win_pos[p.sims], pos1, win_axis[p.sims], dt, flat)
-            L[p.sims] += fitness_mod.light_term(reading[..., 0])  # eq. (12)
-            if crowd_w > 0:
-                crowd_n[p.sims] += fitness_mod.crowded(self.xipos[p.sims][:, w.creature_bodies], crowd_d)
-            if arrival_mean:
-                sl = p.sims
-                a_sum[sl] += fitness_mod.arrival(d_start[sl], self.destination_distance(goal[sl], sl))
+            fitness_mod.accumulate(terms, ep, fitness_mod.Step(t, p.sims, pos0, axis0, pos1, reading))
 
         if len(parts) == 1:
             for t in range(steps):
@@ -346,25 +308,10 @@ class Simulator:
         unstable |= ~np.isfinite(self.qpos).all(axis=1)
         if recorder is not None:
             recorder.finish(self, steps)
-        V = V.reshape(n_ind, n_pat, n_cre)
-        L = L.reshape(n_ind, n_pat, n_cre)
-        if to_goal:  # net ground lost to the destination earns nothing rather than a negative V
-            V = np.maximum(V, 0.0)
-        scale = None
-        if arrival_w > 0:
-            if arrival_mean:
-                a = a_sum / max(steps, 1)
-            else:
-                a = fitness_mod.arrival(d_start, self.destination_distance(goal))
-            scale = (1.0 + arrival_w * a).reshape(n_ind, n_pat, n_cre)
-        if crowd_w > 0:
-            share = (crowd_n / max(steps, 1)).reshape(n_ind, n_pat, n_cre)
-            keep = fitness_mod.crowding_factor(share, crowd_w, V * L)
-            scale = keep if scale is None else scale * keep
-        fitness = fitness_mod.fitness(V, L, scale, self.cfg.episode.swarm_fitness)  # eq. (13)
+        tally = fitness_mod.finish(terms, ep)  # eq. (13)
         bad = unstable.reshape(n_ind, n_pat).any(axis=1)
-        fitness = np.where(bad | ~np.isfinite(fitness), -np.inf, fitness)
-        return EpisodeResult(fitness=fitness, V=V, L=L, unstable=bad, scale=scale)
+        fitness = np.where(bad | ~np.isfinite(tally.fitness), -np.inf, tally.fitness)
+        return EpisodeResult(fitness=fitness, V=tally.V, L=tally.L, unstable=bad, scale=tally.scale)
 
     def destination_distance(self, goal: np.ndarray, sims: slice = slice(None)) -> np.ndarray:
         """(nsim, ncre) horizontal distance from each creature's centre of mass to its simulation's

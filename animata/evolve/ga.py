@@ -1,8 +1,8 @@
 """The paper's real-coded GA (section 3, Table 4): operators as pure functions, and an ask/tell GA.
 
 - Mutation: a gene is replaced by U[-1, 1]; which genes depends on the reading `ga.mutation`
-  (docs/paper.md): each gene with probability P_M (= 0.05), or one gene in each child selected
-  with probability P_M, or on average `ga.mutation_genes` genes per child.
+  (docs/paper.md): each gene with probability P_M (= 0.05), or on average `ga.mutation_genes`
+  genes per child.
 - Crossover: chromosomes are paired at random; a pair is crossed with probability P_C (= 0.1) by
   choosing one output neuron of the ANN and swapping its incoming synapses between the two.
 - Selection (paper silent): tournament of size k; elitism (paper silent): the best `elite`
@@ -27,24 +27,8 @@ def mutate(genomes: np.ndarray, rate: float, rng: np.random.Generator, low: floa
     return out, mask
 
 
-def mutate_chromosomes(genomes: np.ndarray, rate: float, rng: np.random.Generator, low: float = -1.0,
-                       high: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
-    """Each chromosome is selected with probability `rate`; one uniformly chosen gene of each
-    selected chromosome is replaced by U[low, high]. Returns (mutated copy, mask of replaced genes)."""
-    m, n = genomes.shape
-    chosen = rng.random(m) < rate
-    genes = rng.integers(n, size=m)
-    mask = np.zeros(genomes.shape, dtype=bool)
-    mask[np.flatnonzero(chosen), genes[chosen]] = True
-    out = genomes.copy()
-    out[mask] = rng.uniform(low, high, size=int(mask.sum()))
-    return out, mask
-
-
 def apply_mutation(genomes: np.ndarray, params: GASection, rng: np.random.Generator) -> np.ndarray:
     """The configured reading of the paper's mutation (ga.mutation)."""
-    if params.mutation == "chromosome":
-        return mutate_chromosomes(genomes, params.mutation_rate, rng)[0]
     if params.mutation == "genes":
         return mutate(genomes, min(1.0, params.mutation_genes / genomes.shape[1]), rng)[0]
     return mutate(genomes, params.mutation_rate, rng)[0]

@@ -2,7 +2,8 @@
 
 Every optimizer has the same two constructors, `from_config(cfg, n_genes, neuron_slices)` and
 `from_state(state, cfg)`, and writes its name under the state key "name". The run loop, the
-resume checks and the memory estimate go through this table; none branches on a name.
+resume checks, the memory estimate, the config's check of run.optimizer and the command line's
+--optimizer choices go through this table; none branches on a name or lists the names again.
 """
 from __future__ import annotations
 
@@ -11,19 +12,29 @@ import numpy as np
 from animata.config import Config
 from animata.control.controller import Layout
 from animata.errors import UserError
-from animata.evolve.cmaes import CMAES
-from animata.evolve.ga import GA
 
-OPTIMIZERS = {GA.name: GA, CMAES.name: CMAES}
+
+def _ga():
+    from animata.evolve.ga import GA
+    return GA
+
+
+def _cmaes():
+    from animata.evolve.cmaes import CMAES  # pycma (a second to import) only when a CMA-ES is wanted
+    return CMAES
+
+
+# name -> the optimizer's class, imported when it is first asked for (the command line reads the names)
+OPTIMIZERS = {"ga": _ga, "cmaes": _cmaes}
 # the key the GA's state used for its name before "name" was the one key (checkpoints written then)
 _LEGACY_NAME_KEY = "optimizer"
 
 
 def optimizer_class(name: str):
     try:
-        return OPTIMIZERS[name]
-    except KeyError:
-        raise UserError(f"unknown optimizer {name!r} (known: {', '.join(OPTIMIZERS)})") from None
+        return OPTIMIZERS[name]()
+    except (KeyError, TypeError):
+        raise UserError(f"unknown optimizer {name!r} (run.optimizer; known: {', '.join(OPTIMIZERS)})") from None
 
 
 def make(cfg: Config, layout: Layout, init: np.ndarray | None = None):

@@ -13,6 +13,8 @@ import re
 
 import numpy as np
 
+from animata.quaternion import quat_mul, quat_rotate  # re-exported: the products import them from here
+
 __all__ = ["creature_bodies", "creature_ids", "root_body", "light_list", "light_rgb", "obstacle_bodies",
            "body_length", "facts", "CREATURE_TINTS", "tint_swarm", "quat_rotate", "quat_mul", "geom_world_pose", "FAR_LIGHT_M"]
 
@@ -100,25 +102,6 @@ def light_list(model, traj) -> list[dict]:
                 pos = traj.xpos[0, b] + quat_rotate(traj.xquat[0, b], model.site_pos[s])
                 out.append({"name": nm, "pos": pos, "brightness": 1.0, "rgb": light_rgb(1.0), "site": s})
     return out
-
-
-def quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Hamilton product of wxyz quaternions (broadcasting)."""
-    aw, ax, ay, az = np.moveaxis(np.asarray(a, float), -1, 0)
-    bw, bx, by, bz = np.moveaxis(np.asarray(b, float), -1, 0)
-    return np.stack([aw * bw - ax * bx - ay * by - az * bz,
-                     aw * bx + ax * bw + ay * bz - az * by,
-                     aw * by - ax * bz + ay * bw + az * bx,
-                     aw * bz + ax * by - ay * bx + az * bw], axis=-1)
-
-
-def quat_rotate(q: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """Rotate vectors v (..., 3) by wxyz quaternions q (..., 4)."""
-    q = np.asarray(q, float)
-    v = np.asarray(v, float)
-    w, u = q[..., :1], q[..., 1:]
-    t = 2.0 * np.cross(u, v)
-    return v + w * t + np.cross(u, t)
 
 
 def geom_world_pose(model, traj, frame: int, g: int) -> tuple[np.ndarray, np.ndarray]:

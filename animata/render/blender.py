@@ -84,6 +84,11 @@ def glb_summary(glb: Path) -> dict:
             "body_length_m": float(facts.get("body_length_m", 1.0)), "frames": int(ex.get("frames", len(times)))}
 
 
+def last_frame(summary: dict) -> int:
+    """The scene's last frame (the first is 0): the episode's end at the glb's frame rate."""
+    return int(round(float(summary["times"][-1]) * summary["fps"]))
+
+
 def _smooth(path: np.ndarray, fps: float, tau: float = 0.5) -> np.ndarray:
     from animata.render.video import _smooth as smooth
     return smooth(path, fps, tau)
@@ -126,7 +131,7 @@ def run_blender(glb: Path, *, blend: Path | None = None, still: Path | None = No
     exe = find_blender()
     glb = Path(glb).resolve()
     s = glb_summary(glb)
-    last = int(round(float(s["times"][-1]) * s["fps"]))
+    last = last_frame(s)
     with tempfile.TemporaryDirectory(prefix="animata-blender-") as tmp:
         job = {"glb": str(glb), "fps": s["fps"], "follow": follow_points(s), "camera_offset": camera_offset(s),
                "fov_deg": 45.0, "body_length_m": s["body_length_m"], "engine": ENGINES[engine],

@@ -41,6 +41,44 @@ def _keys(points):
     return [k.co[0] for k in points]
 
 
+def floor_grid(sc, pts, L: float):
+    """Grid lines on the floor around the creature's path, as the video draws them (every 0.25 m,
+    0.5 m for creatures over 0.5 m): a flat floor of one colour gives no sense of ground or motion,
+    in Workbench least of all. One mesh of thin quads 1 mm above z = 0, darker than the floor."""
+    floor = next((o for o in bpy.data.objects if o.type == "MESH" and "floor" in o.name), None)
+    if floor is None or not pts:
+        return None
+    step = 0.25 if L < 0.5 else 0.5
+    w = 0.004 if L < 0.5 else 0.007
+    xy = numpy.array([p[1:3] for p in pts], float)
+    margin = max(3.0, 5.0 * L)
+    lo = numpy.floor((xy.min(0) - margin) / step) * step
+    hi = numpy.ceil((xy.max(0) + margin) / step) * step
+    z = float(floor.matrix_world.translation[2]) + 0.001
+    verts, faces = [], []
+    for axis in (0, 1):
+        other = 1 - axis
+        for v in numpy.arange(lo[axis], hi[axis] + step / 2, step):
+            a, b = lo[other], hi[other]
+            quad = []
+            for (s, t) in ((v - w, a), (v + w, a), (v + w, b), (v - w, b)):
+                pt = [0.0, 0.0, z]
+                pt[axis], pt[other] = float(s), float(t)
+                quad.append(pt)
+            faces.append(tuple(range(len(verts), len(verts) + 4)))
+            verts += quad
+    me = bpy.data.meshes.new("animata_grid")
+    me.from_pydata(verts, [], faces)
+    me.update()
+    grid = bpy.data.objects.new("animata_grid", me)
+    sc.collection.objects.link(grid)
+    mat = bpy.data.materials.new("animata_grid")
+    base = floor.active_material.diffuse_color if floor.active_material else (0.62, 0.66, 0.68, 1.0)
+    mat.diffuse_color = (0.6 * base[0], 0.6 * base[1], 0.6 * base[2], 1.0)
+    grid.data.materials.append(mat)
+    return {"lines": len(faces), "step_m": step}
+
+
 def main(job_path: str) -> None:
     with open(job_path) as f:
         job = json.load(f)
@@ -127,6 +165,7 @@ def main(job_path: str) -> None:
                 o.hide_set(True)
                 coll.objects.link(o)
                 hidden += 1
+    grid = floor_grid(sc, pts, L)
     sc.render.engine = job.get("engine", "BLENDER_WORKBENCH")
     if sc.render.engine == "BLENDER_WORKBENCH":
         sh = sc.display.shading
@@ -134,6 +173,7 @@ def main(job_path: str) -> None:
         sh.studio_light = "outdoor.sl"
         sh.color_type = "MATERIAL"
         sh.show_shadows = True
+        sh.shadow_intensity = 0.8  # the default 0.5 is barely seen on a grey floor: the creature floats
         sh.show_cavity = False
     elif sc.render.engine == "CYCLES":
         sc.cycles.samples = int(job.get("samples", 32))
@@ -155,6 +195,7 @@ def main(job_path: str) -> None:
                                                     if m.type == "ARMATURE" and m.object), None),
                                   "vertex_groups": len(o.vertex_groups)} for k, o in skinned.items()}
     report["rigid_hidden"] = hidden
+    report["grid"] = grid
     if job.get("skin_probe"):
         dg = bpy.context.evaluated_depsgraph_get()
         report["skin_probe"] = []

@@ -1,11 +1,13 @@
 """Static figures of a result (matplotlib, Agg, no pyplot state): PNG, 800x500 px each.
 
 * ``fitness.png``: best and mean +- std fitness per generation, from ``history.csv``
-  (columns ``generation,best,mean,std``, more columns ignored).
+  (columns ``generation,best,mean,std``, more columns ignored); eq. 13's f has no unit.
 * ``joint_angles.png``: heat map of the spine joint angles (creature 0; hinge joints of bodies
   that are not limbs), rows head to tail (model tree order), over time.
-* ``cpg.png``: CPG neuron outputs of creature 0 (heat map, and the first four as lines).
-* ``trajectory.png``: top-down path of every creature (creature 0 bold) with start and end,
+* ``cpg.png``: CPG neuron outputs of creature 0, each labelled with the joint it drives (heat
+  map, and four neurons spread along the body as lines, one lane each).
+* ``trajectory.png``: top-down centre-of-mass path of every creature (creature 0 bold; the path
+  the title's speed is measured on), the pattern named, with start and end,
   lights coloured by sign (green/yellow destination, red obstacle; a light outside the view is
   an arrow on the border pointing at it, labelled with its distance), obstacle footprints.
 * ``footfall.png``: stance diagram (bars where a foot touches the ground) of creature 0's feet.
@@ -21,8 +23,7 @@ from matplotlib.figure import Figure
 from matplotlib.patches import Circle, Polygon
 from matplotlib.ticker import MaxNLocator
 
-from animata.render import (creature_bodies, creature_ids, facts, light_list, obstacle_bodies, quat_mul,
-                            quat_rotate, root_body)
+from animata.render import creature_bodies, creature_ids, facts, light_list, obstacle_bodies, quat_mul, quat_rotate
 
 SIZE_PX = (800, 500)
 DPI = 100
@@ -80,8 +81,13 @@ def plot_fitness(history_csv: str | Path, path: Path) -> Path:
     ax.plot(g, h["best"], color="tab:orange", lw=2, label="best")
     ax.set_xlabel("generation")
     ax.xaxis.set_major_locator(MaxNLocator(integer=True))
-    ax.set_ylabel("fitness f = Σ_p V_p L_p (m/s, eq. 13)")
-    ax.set_title("Fitness per generation")
+    # V_p sums sensor speeds over every control step and sensor, L_p light readings: f is a score of
+    # no physical unit (its size grows with the episode), not a speed
+    ax.set_ylabel("fitness f = Σ_p V_p L_p (eq. 13, no unit)")
+    ax.set_title("Fitness per generation", pad=20)
+    ax.text(0.5, 1.015, "V_p: sensor speeds, L_p: light readings, each summed over the steps and sensors of "
+                        "pattern p (eqs. 11, 12)", transform=ax.transAxes, ha="center", va="bottom", fontsize=9,
+            color="0.3")
     ax.grid(alpha=0.3)
     ax.legend(loc="lower right")
     return _save(fig, path)
@@ -110,7 +116,9 @@ def plot_joint_heatmap(model, traj, path: Path) -> Path:
         lim = max(1e-6, float(np.abs(ang).max()))
         im = ax.imshow(ang, aspect="auto", cmap="RdBu_r", vmin=-lim, vmax=lim, interpolation="nearest",
                        extent=[traj.time[0], traj.time[-1], len(joints) - 0.5, -0.5])
-        ax.set_yticks(range(len(joints)), [model.joint(j).name or f"joint{j}" for j in joints], fontsize=7)
+        names = [(model.joint(j).name or f"joint{j}").removeprefix("c0/") for j in joints]
+        every = max(1, int(np.ceil(len(joints) / 16)))  # at most 16 labels: 10 pt each fits the panel
+        ax.set_yticks(range(0, len(joints), every), names[::every], fontsize=10)
         fig.colorbar(im, ax=ax, label="angle (deg)")
     else:
         ax.text(0.5, 0.5, "no hinge joints in creature 0", ha="center", transform=ax.transAxes)
@@ -120,22 +128,44 @@ def plot_joint_heatmap(model, traj, path: Path) -> Path:
     return _save(fig, path)
 
 
-def plot_cpg(traj, path: Path) -> Path:
+def cpg_joints(model, n: int, k: int = 0) -> list[str]:
+    """The joint each of creature k's n CPG neurons drives: neuron i is the i-th motor's (the
+    creature's actuators in model order, one neuron per driven DOF), without the c{k}/ prefix."""
+    pre = f"c{k}/"
+    bodies = set(creature_bodies(model, k))
+    acts = [a for a in range(model.nu) if model.jnt_bodyid[model.actuator_trnid[a, 0]] in bodies] or list(range(model.nu))
+    names = [model.joint(int(model.actuator_trnid[a, 0])).name.removeprefix(pre) for a in acts]
+    return [names[i] if i < len(names) else f"neuron {i}" for i in range(n)]
+
+
+def plot_cpg(traj, path: Path, model=None) -> Path:
     fig, (a1, a2) = _figure(2, sharex=True)
     y = np.asarray(traj.cpg)[:, 0, :] if np.ndim(traj.cpg) == 3 and traj.cpg.shape[1] else np.zeros((len(traj.time), 0))
-    if y.shape[1]:
+    n = y.shape[1]
+    joints = cpg_joints(model, n) if model is not None else [f"neuron {i}" for i in range(n)]
+    if n:
         im = a1.imshow(y.T, aspect="auto", cmap="magma", interpolation="nearest",
-                       extent=[traj.time[0], traj.time[-1], y.shape[1] - 0.5, -0.5])
-        fig.colorbar(im, ax=a1, label="y")
-        for i in range(min(4, y.shape[1])):
-            a2.plot(traj.time, y[:, i], lw=1.2, label=f"neuron {i}")
-        a2.legend(loc="upper right", fontsize=7, ncols=4)
+                       extent=[traj.time[0], traj.time[-1], n - 0.5, -0.5])
+        fig.colorbar(im, ax=a1, label="output y = max(0, x)")
+        every = max(1, int(np.ceil(n / 8)))  # the panel holds about 8 readable labels
+        a1.set_yticks(range(0, n, every), [f"{i} {joints[i]}" for i in range(0, n, every)], fontsize=8)
+        # four neurons spread along the body, each in its own lane (on one axis their curves hide
+        # each other), scaled alike: lane height = the largest output of the four
+        pick = sorted(set(np.round(np.linspace(0, n - 1, min(4, n))).astype(int).tolist()))
+        scale = max(1e-12, float(np.abs(y[:, pick]).max()))
+        for lane, i in enumerate(pick):
+            a2.plot(traj.time, lane + 0.9 * y[:, i] / scale, lw=1.2, color=f"C{lane}")
+        a2.set_yticks(range(len(pick)), [f"{i} {joints[i]}" for i in pick], fontsize=8)
+        a2.set_ylim(-0.15, len(pick) - 0.05)
+        a2.set_ylabel(f"output y (a lane: 0 to {scale:.2g})")
     else:
         a1.text(0.5, 0.5, "no CPG outputs recorded", ha="center", transform=a1.transAxes)
-    a1.set_ylabel("neuron")
-    a1.set_title("CPG outputs (creature 0)")
+        a2.set_ylabel("output")
+    a1.set_ylabel("neuron (joint)")
+    a1.set_title("CPG outputs of creature 0, one neuron per driven joint")
+    a1.set_xlabel("time (s)")
+    a1.tick_params(labelbottom=True)
     a2.set_xlabel("time (s)")
-    a2.set_ylabel("output")
     a2.grid(alpha=0.3)
     return _save(fig, path)
 
@@ -154,10 +184,11 @@ def _footprint(model, traj, g: int, frame: int = 0):
 
 def plot_trajectory(model, traj, path: Path) -> Path:
     fig, (ax,) = _figure()
+    from animata.analysis.metrics import centre_of_mass
     pts = []
-    for k in creature_ids(model):
-        r = root_body(model, k)
-        p = traj.xpos[:, r, :2]
+    for k in creature_ids(model):  # the centre of mass: the path the speed in the title is measured on
+        bodies = creature_bodies(model, k)
+        p = centre_of_mass(traj.xpos[:, bodies], model.body_mass[bodies])[:, :2]
         pts.append(p)
         lw, col = (2.2, "tab:orange") if k == 0 else (1.0, "tab:blue")
         ax.plot(p[:, 0], p[:, 1], lw=lw, color=col, label=f"creature {k}" if k < 3 else None)
@@ -210,8 +241,10 @@ def plot_trajectory(model, traj, path: Path) -> Path:
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
     info = facts(model, traj)
-    speed = f", creature 0 at {info['speed_bl_s']:.3f} BL/s" if "speed_bl_s" in info else ""
-    ax.set_title(f"Top view: path (o start, > end), lights, obstacles{speed}")
+    speed = f"; creature 0 at {info['speed_bl_s']:.3f} BL/s" if "speed_bl_s" in info else ""
+    name = traj.meta.get("pattern_name")
+    pat = f"pattern {traj.meta['pattern']}{f' ({name})' if name else ''}: " if "pattern" in traj.meta else ""
+    ax.set_title(f"Top view, {pat}centre-of-mass path (o start, > end){speed}", fontsize=11)
     ax.grid(alpha=0.3)
     ax.legend(loc="best", fontsize=8)
     return _save(fig, path, {k: info[k] for k in ("speed_bl_s", "distance_m", "body_length_m") if k in info})
@@ -247,7 +280,7 @@ def plot_footfall(model, traj, path: Path) -> Path:
         if skip > 0:
             ax.axvspan(traj.time[0], traj.time[0] + skip, color="0.85", zorder=0)
             ax.text(traj.time[0] + skip / 2, n - 0.5, "start-up:\nnot counted", ha="center", va="bottom",
-                    fontsize=7, color="0.3", bbox={"boxstyle": "round,pad=0.2", "fc": "white", "ec": "none",
+                    fontsize=10, color="0.2", bbox={"boxstyle": "round,pad=0.2", "fc": "white", "ec": "none",
                                                    "alpha": 0.85}, zorder=5)
     else:
         ax.text(0.5, 0.5, "no foot contacts recorded", ha="center", transform=ax.transAxes)
@@ -269,7 +302,7 @@ def write_plots(model, traj, out_dir: str | Path, history_csv: str | Path | None
     jobs = {
         "fitness": fitness,
         "joint_angles": lambda p: plot_joint_heatmap(model, traj, p),
-        "cpg": lambda p: plot_cpg(traj, p),
+        "cpg": lambda p: plot_cpg(traj, p, model),
         "trajectory": lambda p: plot_trajectory(model, traj, p),
         "footfall": lambda p: plot_footfall(model, traj, p),
     }

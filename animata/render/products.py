@@ -13,6 +13,17 @@ def is_ok(value: str) -> bool:
     return not (value.startswith("error:") or value.startswith("skipped:"))
 
 
+def error_text(e: Exception) -> str:
+    """A product's failure as one line: the OS's reason for a failed write ("no space left on
+    device"), the reason itself for a video ffmpeg could not finish, else the exception."""
+    from animata.render.video import VideoWriteError
+    if isinstance(e, VideoWriteError):
+        return f"error: {e}"
+    if isinstance(e, OSError) and e.strerror:
+        return f"error: {e.strerror[:1].lower()}{e.strerror[1:]}"
+    return "error: " + f"{type(e).__name__}: {e}".replace("\n", " ")
+
+
 def _resolve(p: Path | str | None, out_dir: Path) -> Path | None:
     if p is None:
         return None
@@ -51,7 +62,7 @@ def render_products(model, traj, out_dir: Path, *, video: Path | None, html: Pat
         try:
             out[name] = str(fn())
         except Exception as e:  # noqa: BLE001 - one product failing must not stop the others
-            out[name] = f"error: {type(e).__name__}: {e}"
+            out[name] = error_text(e)
         seconds[name] = round(time.perf_counter() - t0, 3)
         say(f"{name}: {'done' if is_ok(out[name]) else out[name]} ({seconds[name]:.1f} s)")  # paths: the caller's summary
 
@@ -113,7 +124,7 @@ def render_products(model, traj, out_dir: Path, *, video: Path | None, html: Pat
             print(f"animata: {out[key]}", file=sys.stderr, flush=True)
         except Exception as e:  # noqa: BLE001
             key = "video" if video is not None else "frames"
-            out[key] = f"error: {type(e).__name__}: {e}"
+            out[key] = error_text(e)
             say(f"{key}: {out[key]}")
         seconds["video"] = round(time.perf_counter() - t0, 3)
     out["seconds"] = seconds

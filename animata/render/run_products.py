@@ -21,6 +21,22 @@ def default_products(run_dir: Path) -> dict[str, Path]:
     return {k: Path(run_dir).resolve() / v for k, v in PRODUCTS.items()}
 
 
+def _remove_stale_temps(run_dir: Path, wanted: dict, frames_dir) -> None:
+    """What a killed render left (a .best.mp4.PID.XXXX.tmp.mp4): in the run directory, whose lock we
+    hold, every stale one; beside products written elsewhere, those of their names whose writer is dead."""
+    from animata.storage import remove_stale_temps
+    run_dir = Path(run_dir).resolve()
+    remove_stale_temps(run_dir, owned=True)
+    for k, p in wanted.items():
+        p = Path(p).resolve()
+        if k == "plots":
+            remove_stale_temps(p, {f"{n}.png" for n in PLOT_NAMES + ["fitness"]}, owned=p.parent == run_dir)
+        if p.parent != run_dir:
+            remove_stale_temps(p.parent, {p.name})
+    if frames_dir is not None:
+        remove_stale_temps(Path(frames_dir).parent, {Path(frames_dir).name})
+
+
 def render_run(run_dir: Path, products: dict[str, Path | None], pattern: int = 0, *, steps: int | None = None,
                patterns: list[int] | None = None, video_options: dict | None = None, force: bool = False,
                progress: bool = True, skin: bool = True, log=print,
@@ -49,6 +65,13 @@ def render_run(run_dir: Path, products: dict[str, Path | None], pattern: int = 0
     wanted = {k: p for k, p in paths.items() if p is not None}
     done = {k for k, p in wanted.items()
             if integrity.complete(k, p, video_frames=frames, plot_names=plot_names)}
+    video = wanted.get("video")
+    if not force and frames is not None and video is not None and "video" not in done and integrity.complete("video", video):
+        # a whole video of another length was made with other options (--duration, --fps): not what an
+        # interrupted render leaves. Redoing it alone would leave products that disagree.
+        raise UserError(f"refusing to overwrite {video}: it is a complete video of {integrity.mp4_frames(video)} frames "
+                        f"made with other options (this render makes {frames}); the products are kept or redone as a "
+                        "set: use --force to redo them all")
     if not force and done:
         if done == set(wanted):
             raise UserError(f"refusing to overwrite {', '.join(str(wanted[k]) for k in wanted)} (use --force)")
@@ -58,6 +81,7 @@ def render_run(run_dir: Path, products: dict[str, Path | None], pattern: int = 0
             paths[k] = None
     lock = rundir_lock.acquire(run.path)
     try:
+        _remove_stale_temps(run.path, wanted, frames_dir)
         model, traj = replay_run(run.path, pattern, steps)
         replays = {pattern: (model, traj)}
 

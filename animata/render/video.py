@@ -18,9 +18,11 @@ child interpreter (``python -m animata.render.video``).
 from __future__ import annotations
 
 import argparse
+import contextlib
 import copy
 import json
 import math
+import os
 import subprocess
 import sys
 import tempfile
@@ -36,6 +38,51 @@ from animata.render import gl
 
 class NoGLError(RuntimeError):
     """No headless OpenGL backend works here."""
+
+
+class VideoWriteError(RuntimeError):
+    """ffmpeg could not write the whole video (a full disk, an I/O error): the one-line reason.
+    The temporary file is removed; a video already at the target stays as it was."""
+
+
+@contextlib.contextmanager
+def _stderr_to(f):
+    """fd 2 pointed at `f` while ffmpeg starts, so that it inherits `f` as its stderr: its complaints
+    become our one-line reason instead of lines of their own on the terminal."""
+    sys.stderr.flush()
+    saved = os.dup(2)
+    try:
+        os.dup2(f.fileno(), 2)
+        yield
+    finally:
+        os.dup2(saved, 2)
+        os.close(saved)
+
+
+def _write_failure(tmp: Path, log, frames: int | None, sent: int) -> str:
+    """Why ffmpeg's output is not the whole video: ENOSPC (its log, or a probe write in the same
+    folder while the cut file still fills it) as "no space left on device", else ffmpeg's last line."""
+    import errno
+    try:
+        log.seek(0)
+        text = log.read().decode("utf-8", "replace")
+    except OSError:
+        text = ""
+    lines = [ln.strip() for ln in text.splitlines() if ln.strip()]
+    if any("No space left on device" in ln for ln in lines):
+        return "no space left on device"
+    try:
+        with tempfile.TemporaryFile(dir=tmp.parent) as probe:
+            probe.write(b"\0" * (1 << 16))
+            probe.flush()
+            os.fsync(probe.fileno())
+    except OSError as e:
+        if e.errno in (errno.ENOSPC, errno.EDQUOT):
+            return "no space left on device"
+        return e.strerror.lower() if e.strerror else str(e)
+    what = (f"ffmpeg wrote {frames} of {sent} frames" if frames is not None
+            else "ffmpeg's file is not a whole MP4")
+    return f"{what}{f' ({lines[-1]})' if lines else ''}"
 
 
 def output_stride(fps: float, max_fps: float = 30.0) -> int:
@@ -71,6 +118,26 @@ def _font(size: int):
         return ImageFont.truetype(str(Path(matplotlib.get_data_path()) / "fonts/ttf/DejaVuSans.ttf"), size)
     except (OSError, ImportError):
         return ImageFont.load_default()
+
+
+SMALL_VIDEO_H = 480  # below this height the caption shrinks to two lines and the type with the frame
+
+
+def caption_fonts(height: int):
+    """(caption font, title font) for a frame `height` pixels high: on a small frame both scale with
+    it, so that caption and title together stay within about a third of the frame."""
+    if height < SMALL_VIDEO_H:
+        return _font(max(9, height // 26)), _font(max(10, height // 20))
+    return _font(max(11, height // 36)), _font(max(14, height // 14))
+
+
+def caption_lines(head: str, fit: str, spd: str, duty: str, t: float, height: int) -> list[str]:
+    """The caption's lines: four on a large frame; on a small one two (the duty factors, which the
+    footfall plot and the MP4's comment tag hold too, are left out)."""
+    clock = f"t = {t:6.2f} s"
+    if height < SMALL_VIDEO_H:
+        return [s for s in (f"{head}   {clock}".strip(), "   ".join(s for s in (fit, spd) if s)) if s]
+    return [s for s in (head, "   ".join(s for s in (fit, spd) if s), duty, clock) if s]
 
 
 def _caption(frame: np.ndarray, lines: list[str], font) -> np.ndarray:
@@ -253,10 +320,11 @@ def _title(frame: np.ndarray, lines: list[str], font, alpha: float) -> np.ndarra
 
     img = Image.fromarray(frame)
     draw = ImageDraw.Draw(img, "RGBA")
-    h = font.size + 10 if hasattr(font, "size") else 20
+    size = font.size if hasattr(font, "size") else 10
+    h, pad = size + max(4, size // 2), max(4, size // 3)
     H, W = frame.shape[:2]
-    top = max(12, min(int(H * 0.68), H - h * len(lines) - 10))  # the lower third: the creature stays in view
-    draw.rectangle([0, top - 12, W, top + h * len(lines) + 8], fill=(0, 0, 0, int(170 * alpha)))
+    top = max(pad, min(int(H * 0.68), H - h * len(lines) - pad))  # the lower third: the creature stays in view
+    draw.rectangle([0, top - pad, W, top + h * len(lines) + pad], fill=(0, 0, 0, int(170 * alpha)))
     for i, s in enumerate(lines):
         w = draw.textlength(s, font=font)
         draw.text(((W - w) / 2, top + i * h), s, fill=(255, 255, 255, int(255 * alpha)), font=font)
@@ -307,8 +375,7 @@ def _render_in_process(model, trajs, path: Path | None, opts: dict, progress: bo
     if o.get("camera") == "top":  # looking straight down the headlight mirrors off the floor: no glare
         m.vis.headlight.specular[:] = 0.0
         m.vis.headlight.diffuse[:] = np.minimum(m.vis.headlight.diffuse, 0.3)
-    font = _font(max(11, height // 36))
-    title_font = _font(max(14, height // 14))
+    font, title_font = caption_fonts(height)
     segs = []
     for k, traj in enumerate(trajs):
         lights = light_list(m, traj)
@@ -333,8 +400,7 @@ def _render_in_process(model, trajs, path: Path | None, opts: dict, progress: bo
     titles = o["titles"] if o["titles"] is not None else len(trajs) > 1
     frames_dir = Path(o["frames_dir"]) if o["frames_dir"] else None
     t0 = time.perf_counter()
-    import contextlib
-
+    from animata.render.integrity import mp4_frames
     from animata.storage import atomic_dir, atomic_path
     n = 0
     lines: list[str] = []
@@ -346,6 +412,7 @@ def _render_in_process(model, trajs, path: Path | None, opts: dict, progress: bo
             path.parent.mkdir(parents=True, exist_ok=True)
             tmp = stack.enter_context(atomic_path(path))
         ftmp = stack.enter_context(atomic_dir(frames_dir)) if frames_dir is not None else None
+        log = stack.enter_context(tempfile.TemporaryFile()) if tmp is not None else None
         writer = renderer = None
         finished = False
         try:  # ffmpeg (its own process group: a Ctrl-C reaches only us) is stopped before the temp file goes
@@ -357,7 +424,8 @@ def _render_in_process(model, trajs, path: Path | None, opts: dict, progress: bo
                                                      ffmpeg_log_level="error",
                                                      output_params=["-movflags", "+faststart", "-metadata",
                                                                     f"comment={caption_metadata(segs[0][3])}"])
-                writer.send(None)
+                with _stderr_to(log):  # ffmpeg starts here
+                    writer.send(None)
             renderer = mujoco.Renderer(m, height, width, max_geom=max(10000, m.ngeom * 2 + 100))
             total = sum(len(s[4]) for s in segs)
             bar = tqdm(total=total, desc="video", unit="frame", disable=not progress, file=sys.stderr, leave=False)
@@ -384,15 +452,17 @@ def _render_in_process(model, trajs, path: Path | None, opts: dict, progress: bo
                     if m.nlight == 0:
                         _add_sun(renderer.scene, mujoco, traj.xpos[i, root], bool(o["shadows"]))
                     px = renderer.render()
-                    lines = [s for s in (head, "   ".join(s for s in (fit, spd) if s), duty,
-                                         f"t = {traj.time[i] - traj.time[0]:6.2f} s") if s]
+                    lines = caption_lines(head, fit, spd, duty, traj.time[i] - traj.time[0], height)
                     px = _caption(px, lines, font)
                     ts = traj.time[i] - traj.time[0]
                     if title is not None and ts < title_s:
                         px = _title(px, title, title_font, min(1.0, 3.0 * (title_s - ts) / title_s))
                     px = np.ascontiguousarray(px)
                     if writer is not None:
-                        writer.send(px)
+                        try:
+                            writer.send(px)
+                        except OSError:  # ffmpeg is gone (its pipe broke): say why in one line
+                            raise VideoWriteError(_write_failure(tmp, log, None, n + 1)) from None
                     if ftmp is not None:
                         from PIL import Image
                         Image.fromarray(px).save(ftmp / f"frame_{n:05d}.png", compress_level=3)
@@ -406,6 +476,11 @@ def _render_in_process(model, trajs, path: Path | None, opts: dict, progress: bo
             if writer is not None:
                 if finished:
                     writer.close()
+                    # ffmpeg's exit status is not reported by imageio: the file itself must hold every
+                    # frame (a full disk cuts it short) before it may replace anything
+                    got = mp4_frames(tmp)
+                    if got != n:
+                        raise VideoWriteError(_write_failure(tmp, log, got, n))
                 else:  # unwinding (an error, Ctrl-C, SIGTERM): ffmpeg's complaint about the cut file must not replace why
                     with contextlib.suppress(Exception):
                         writer.close()
@@ -492,6 +567,8 @@ def _child(mjb: Path, npzs: list[Path], out: Path | None, env: dict, opts: dict,
     if not progress:
         cmd.append("--quiet")
     p = subprocess.run(cmd, env=env, stdout=subprocess.PIPE, text=True)
+    if p.returncode == 3 and p.stdout.strip():
+        raise VideoWriteError(json.loads(p.stdout.strip().splitlines()[-1])["write_error"])
     if p.returncode != 0:
         raise RuntimeError(f"video child process failed with exit code {p.returncode}")
     return json.loads(p.stdout.strip().splitlines()[-1])
@@ -512,8 +589,12 @@ def _main(argv=None) -> int:
     from animata.trajectory import Trajectory
 
     model = mujoco.MjModel.from_binary_path(a.mjb)
-    res = _render_in_process(model, [Trajectory.load(p) for p in a.npz], Path(a.out) if a.out else None,
-                             json.loads(a.options), not a.quiet)
+    try:
+        res = _render_in_process(model, [Trajectory.load(p) for p in a.npz], Path(a.out) if a.out else None,
+                                 json.loads(a.options), not a.quiet)
+    except VideoWriteError as e:
+        print(json.dumps({"write_error": str(e)}))
+        return 3
     print(json.dumps(res))
     return 0
 

@@ -84,16 +84,22 @@ def acquire(run_dir: str | Path, command: str | None = None) -> Handle:
     if key in _HELD:
         _HELD[key][1] += 1
         return Handle(path, None, key)
-    try:
-        fd = os.open(path, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o666)
+    if path.is_symlink():  # writing the lock record through it would overwrite whatever it points at
+        raise UserError(f"{path} is a symbolic link (to {os.readlink(path)}); a run's lock is a plain file that "
+                        "animata writes: remove the link and try again")
+    try:  # O_NOFOLLOW: a link put there after the check above is refused too, never written through
+        fd = os.open(path, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC | os.O_NOFOLLOW, 0o666)
     except OSError as e:
         import errno
+        if e.errno == errno.ELOOP:
+            raise UserError(f"{path} is a symbolic link; a run's lock is a plain file that animata writes: "
+                            "remove the link and try again") from None
         if e.errno not in (errno.EROFS, errno.EACCES, errno.EPERM):
             raise UserError(f"cannot lock run directory {d} ({e.strerror})") from None
         # a folder nobody can write to (read-only mount, no permission): nobody can change it
         # either, so a reader (render to elsewhere) goes on with what locks there are
         try:
-            fd = os.open(path, os.O_RDONLY | os.O_CLOEXEC)
+            fd = os.open(path, os.O_RDONLY | os.O_CLOEXEC | os.O_NOFOLLOW)
         except OSError:
             return Handle(path, None, "")
     for attempt in range(5):  # a holder() probe holds a shared lock for microseconds: retry briefly

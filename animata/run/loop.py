@@ -18,7 +18,7 @@ import numpy as np
 from animata.config import Config
 from animata.control.controller import layout_for
 from animata.errors import UserError
-from animata.evaluate.base import make_evaluator
+from animata.evaluate.base import engine_factory, make_evaluator
 from animata.evaluate.worlds import WorldsEvaluator
 from animata.evolve import registry, seeding
 from animata.progress import GenerationProgress
@@ -26,9 +26,10 @@ from animata.run import lock as rundir_lock
 from animata.run import resume as resume_mod
 from animata.run.memory import estimate_memory
 from animata.run.rundir import RunDir
-from animata.storage import load_checkpoint, save_checkpoint
+from animata.storage import load_checkpoint, remove_stale_temps, save_checkpoint
 from animata.world.builder import World
 from animata.world.load import load_extra_worlds, load_world
+from animata.world.smoke import check_world
 
 
 def _stats(f: np.ndarray) -> tuple[float, float, float]:
@@ -79,7 +80,8 @@ def _interrupted_message(sig: str, generations: int, cut: bool, resume_cmd: str)
     if generations == 0:
         return (f"interrupted by {sig} before the first generation completed; {lost}nothing was saved "
                 "(no checkpoint): start again with --force")
-    return (f"interrupted by {sig} after generation {generations}: generations 0-{generations - 1} are "
+    saved = "generation 0 is" if generations == 1 else f"generations 0-{generations - 1} are"
+    return (f"interrupted by {sig} after generation {generations}: {saved} "
             f"saved and the checkpoint is valid; {lost}Resume with: {resume_cmd}")
 
 
@@ -116,12 +118,15 @@ def evolve(cfg: Config, out: Path, resume: bool = False, force: bool = False, pr
     if resume:
         state, meta = load_checkpoint(run.path)
         cfg = resume_mod.resume_config(cfg, run, meta, explicit)
+    registry.optimizer_class(cfg.run.optimizer)  # each registry refuses a name it does not hold
+    engine_factory(cfg.run.engine)
     # the one world of this run: a resumed run's from its own copies of creature and scenario files
     world = run.world(cfg) if resume else load_world(cfg)
     extra_worlds = run.extra_worlds(cfg) if resume else load_extra_worlds(cfg)
     check_extra_worlds(cfg, world, extra_worlds)
     for w in (world, *extra_worlds):
         estimate_memory(cfg, w)
+        check_world(w)  # a world nobody can live in: refused now, not after a generation of -inf
     seed = None  # the genome a new run starts from (run.init_from); a resumed one has its population
     if resume:
         resume_mod.restore_checked(cfg, state, meta, world, run)
@@ -133,6 +138,7 @@ def evolve(cfg: Config, out: Path, resume: bool = False, force: bool = False, pr
     lock = rundir_lock.acquire(run.path)
     res = None
     try:
+        remove_stale_temps(run.path, owned=True)  # a killed writer's temporary files (we hold the lock)
         res = _evolve_locked(cfg, run, resume, force, progress, log, explicit, world, ray_address, seed,
                              extra_worlds)
         if keep_lock:
@@ -148,11 +154,22 @@ def extra_weights(cfg: Config) -> list[float]:
     return [float(x) for x in cfg.run.extra_weights] or [1.0] * len(cfg.run.extra_scenarios)
 
 
+def evaluator_for(cfg: Config, world: World, extra_worlds, n_individuals: int, ray_address: str | None = None):
+    """The run's evaluator of n_individuals genomes a generation: run.engine's in the run's world, and
+    with run.extra_scenarios one per world, their fitness summed (animata.evaluate.worlds)."""
+    if not extra_worlds:
+        return make_evaluator(world, cfg, n_individuals, ray_address)
+    worlds = (world, *extra_worlds)
+    sizes = [n_individuals * len(w.scenario.patterns) * cfg.episode.steps for w in worlds]
+    return WorldsEvaluator([make_evaluator(w, cfg, n_individuals, ray_address) for w in worlds], sizes,
+                           [1.0, *extra_weights(cfg)])
+
+
 def check_extra_worlds(cfg: Config, world: World, extra_worlds: list[World]) -> None:
     """Refuse (one line) extra scenarios one genome cannot drive as it drives run.scenario's. The
     engine is checked here too: a resume may change it after the config was validated."""
-    if extra_worlds and cfg.run.engine != "local":
-        raise UserError(f"run.extra_scenarios is supported by --engine local only, not {cfg.run.engine!r}")
+    if extra_worlds and cfg.run.engine not in ("local", "warp"):
+        raise UserError(f"run.extra_scenarios is supported by --engine local and warp only, not {cfg.run.engine!r}")
     n_genes = layout_for(world, cfg).n_genes
     for name, w in zip(cfg.run.extra_scenarios, extra_worlds):
         if layout_for(w, cfg).n_genes != n_genes:
@@ -166,7 +183,7 @@ def _best_record(cfg: Config, res, genomes: np.ndarray, g: int) -> dict:
     reproduces), and extra_scenarios holds each extra world's own fitness and pattern_fitness."""
     i = int(np.argmax(res.fitness))
     rec = {"fitness": float(res.fitness[i]), "generation": g,
-           "pattern_fitness": res.pattern_fitness(cfg.episode.swarm_fitness)[i].tolist(),
+           "pattern_fitness": res.pattern_fitness(cfg.fitness.creatures)[i].tolist(),
            "V": res.V[i].tolist(), "L": res.L[i].tolist(),
            "genome": genomes[i].tolist(), "n_genes": genomes.shape[1],
            "scenario": cfg.run.scenario, "optimizer": cfg.run.optimizer}
@@ -174,9 +191,31 @@ def _best_record(cfg: Config, res, genomes: np.ndarray, g: int) -> dict:
         own, *extra = res.worlds
         rec["scenario_fitness"] = float(own.fitness[i])
         rec["extra_scenarios"] = [{"scenario": name, "fitness": float(r.fitness[i]), "weight": weight,
-                                   "pattern_fitness": r.pattern_fitness(cfg.episode.swarm_fitness)[i].tolist()}
+                                   "pattern_fitness": r.pattern_fitness(cfg.fitness.creatures)[i].tolist()}
                                   for name, r, weight in zip(cfg.run.extra_scenarios, extra, extra_weights(cfg))]
     return rec
+
+
+CALIBRATION_STEPS = 20  # control periods of the whole population timed before the first generation
+
+
+def _estimate(evaluator, opt, cfg: Config, sim_steps: int) -> str | None:
+    """The run's wall time, priced before its first generation: the evaluator's own batch (the whole
+    population, every pattern) timed over a few control periods. Only the local C engine's batch can
+    be timed apart; a replay resets every simulation, so the run is unchanged by it."""
+    left = cfg.run.generations - opt.generation
+    sim = getattr(evaluator, "sim", None)
+    if sim is None or left <= 0 or not hasattr(evaluator, "patterns"):
+        return None
+    k = min(CALIBRATION_STEPS, cfg.episode.steps)
+    t0 = time.perf_counter()
+    sim.run(opt.ask().copy(), evaluator.patterns, k)
+    gen_s = (time.perf_counter() - t0) / k * cfg.episode.steps
+    total = gen_s * left
+    h, m = divmod(int(round(total / 60)), 60)
+    return (f"estimate: ~{gen_s:.0f} s a generation on this machine now, {left} generation"
+            f"{'s' if left != 1 else ''} ~ {f'{h} h {m} min' if h else f'{m} min' if m else f'{total:.0f} s'}"
+            f" ({sim_steps / cfg.episode.steps:.0f} simulations timed over {k} control periods)")
 
 
 def _evolve_locked(cfg: Config, run: RunDir, resume: bool, force: bool, progress: bool, log,
@@ -200,14 +239,13 @@ def _evolve_locked(cfg: Config, run: RunDir, resume: bool, force: bool, progress
                 + (f" (generation {seed['generation']}, fitness {seed['fitness']:.6g})"
                    if isinstance(seed.get("fitness"), (int, float)) and "generation" in seed else "")
                 + ("; its S_L- synapses start at 0" if "widened" in seed else ""))
+    copies = run.copies_sha()  # the world's copies as this run evaluates them (a resume checked them)
     n_ind = len(opt.ask())
-    worlds = (world, *extra_worlds)
-    sizes = [n_ind * len(w.scenario.patterns) * cfg.episode.steps for w in worlds]
-    if extra_worlds:
-        evaluator = WorldsEvaluator([make_evaluator(w, cfg, n_ind, ray_address) for w in worlds], sizes,
-                                    [1.0, *extra_weights(cfg)])
-    else:
-        evaluator = make_evaluator(world, cfg, n_ind, ray_address)
+    evaluator = evaluator_for(cfg, world, extra_worlds, n_ind, ray_address)
+    sizes = [n_ind * len(w.scenario.patterns) * cfg.episode.steps for w in (world, *extra_worlds)]
+    estimate = _estimate(evaluator, opt, cfg, sum(sizes)) if progress else None  # --no-progress: quiet
+    if estimate:
+        log(estimate)
     bar = GenerationProgress(cfg.run.generations, opt.generation, cfg.episode.steps / cfg.episode.control_hz,
                              enabled=progress)
     sim_steps = sum(sizes)
@@ -239,7 +277,7 @@ def _evolve_locked(cfg: Config, run: RunDir, resume: bool, force: bool, progress
                     run.write_generation(history, best_text, g)
                     # the checkpoint carries history and best too: a resume needs nothing else
                     save_checkpoint(out, opt.state(), resume_mod.checkpoint_meta(cfg, opt.generation, history,
-                                                                                  best_text))
+                                                                                  best_text, copies))
                 except OSError as e:
                     raise UserError(f"cannot write to {out} ({e.strerror}) after generation {g}; the last checkpoint "
                                     f"is intact: resume with {resume_mod.resume_command(cfg, out, stored_generations)}"

@@ -112,7 +112,7 @@ def simulate_genome(world: World, cfg, genome: np.ndarray, pattern: int, steps: 
                  "n_creatures": world.n_creatures, "creature_length_m": world.creature.length_m,
                  "creature_mass_kg": world.creature.mass_kg, "dof_joints": world.creature.dof_joints,
                  "feet": world.creature.feet, "water_surface_z": world.scenario.water_surface,
-                 "pattern_fitness": float(res.pattern_fitness(cfg.episode.swarm_fitness).sum()),
+                 "pattern_fitness": float(res.pattern_fitness(cfg.fitness.creatures).sum()),
                  "V": float(res.V.sum()),
                  "L": float(res.L.sum()),
                  # any MuJoCo warning, or a genome that is not finite (NaN weights): never a valid replay

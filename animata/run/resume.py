@@ -34,6 +34,15 @@ def config_sha(cfg: Config) -> str:
     for (section, key), old in config_mod.LEGACY.items():
         if d[section].get(key) == old:
             d[section].pop(key)
+    # keys that moved are fingerprinted in their old place, so checkpoints from before the move resume
+    for (old_sec, old_key), (sec, key) in config_mod.RENAMED.items():
+        if key in d[sec]:
+            d[old_sec][old_key] = d[sec].pop(key)
+    for sec in {new[0] for new in config_mod.RENAMED.values()}:
+        if not d[sec]:
+            del d[sec]
+    # ann.temperature, retired at the value every run had (docs/retired.md), was in every fingerprint
+    d["ann"]["temperature"] = config_mod.RETIRED_KEYS[("ann", "temperature")]
     return hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()
 
 
@@ -48,7 +57,7 @@ def _same(key: str, given, stored) -> bool:
 def resume_config(cfg: Config, run: RunDir, meta: dict, explicit: dict | None) -> Config:
     """The run's stored config (it wins), refusing explicit options that contradict it."""
     stored = run.stored_config()
-    for section, vals in (explicit or {}).items():
+    for section, vals in config_mod.upgrade(explicit or {}, "--resume").items():
         for key, given in vals.items():
             if section == "run" and key in RESUMABLE_KEYS:
                 continue
@@ -74,7 +83,23 @@ def resume_config(cfg: Config, run: RunDir, meta: dict, explicit: dict | None) -
     if meta.get("config_sha") != config_sha(stored):
         raise UserError(f"{run}: checkpoint belongs to a different configuration than {run.config_file}; "
                         "refusing to resume")
+    check_copies(run, meta)
     return stored
+
+
+def check_copies(run: RunDir, meta: dict) -> None:
+    """Refuse a resume whose saved scenario or creature copy changed since the checkpoint (the
+    generations so far were evaluated in the world the checkpoint names). Checkpoints written
+    before copies were fingerprinted carry none and are not checked."""
+    then = meta.get("copies_sha")
+    if not isinstance(then, dict):
+        return
+    now = run.copies_sha()
+    for name in sorted(set(then) | set(now)):
+        if then.get(name) != now.get(name):
+            what = "was removed" if name not in now else "was added" if name not in then else "was edited"
+            raise UserError(f"--resume: {run / name} {what} since the checkpoint (the run's generations were "
+                            f"evaluated in the world it held); restore it, or start anew with --force")
 
 
 def restore_checked(cfg: Config, state: dict, meta: dict, world: World, run: RunDir):
@@ -116,9 +141,11 @@ def resume_records(meta: dict, run: RunDir, generation: int) -> tuple[list[dict]
     return history, best
 
 
-def checkpoint_meta(cfg: Config, generation: int, history: list[dict], best_text: str) -> dict:
-    """What a checkpoint carries beside the optimizer state: a resume needs nothing else."""
-    return {"config_sha": config_sha(cfg), "generation": generation,
+def checkpoint_meta(cfg: Config, generation: int, history: list[dict], best_text: str,
+                    copies_sha: dict | None = None) -> dict:
+    """What a checkpoint carries beside the optimizer state: a resume needs nothing else
+    (copies_sha: RunDir.copies_sha, the fingerprints of the world's saved copies)."""
+    return {"config_sha": config_sha(cfg), "generation": generation, "copies_sha": copies_sha or {},
             "generations": cfg.run.generations,  # the target (status)
             "history": [{k: str(v) for k, v in r.items()} for r in history], "best": best_text}
 

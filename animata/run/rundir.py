@@ -20,6 +20,7 @@ from __future__ import annotations
 import csv
 import io
 import json
+import os
 from pathlib import Path
 
 import numpy as np
@@ -145,12 +146,27 @@ class RunDir:
         cfg.run.scenario names another world (a replay elsewhere): that one, not the run's copy."""
         return load_world(cfg, self.path / CREATURE, self.path / SCENARIO if own_scenario else None)
 
+    def copies_sha(self) -> dict[str, str]:
+        """sha256 of each saved copy of the run's world (scenario, creature, extra scenarios) there is:
+        a checkpoint carries them, so that a resume refuses a copy edited since."""
+        import hashlib
+        out = {}
+        names = [SCENARIO, CREATURE] + [extra_scenario_name(k) for k in range(1, config_mod.MAX_EXTRA_SCENARIOS + 1)]
+        for name in names:
+            f = self.path / name
+            if f.is_file():
+                out[name] = hashlib.sha256(f.read_bytes()).hexdigest()
+        return out
+
     # -- a new run --------------------------------------------------------------------------------
     def check(self, resume: bool, force: bool) -> None:
         """Refuse an unusable output directory before anything is written (UserError, one line)."""
         out = self.path
         if resume and force:
             raise UserError("--resume and --force contradict each other; choose one")
+        if out.is_symlink() and not out.exists():
+            raise UserError(f"output directory {out} is a dangling symbolic link (to {os.readlink(out)}); "
+                            "remove it, or create the folder it points to")
         if out.exists() and not out.is_dir():
             raise UserError(f"output path {out} exists and is not a directory")
         if resume:

@@ -43,11 +43,15 @@ def status(run_dir: Path) -> dict:
     secs = [_float(r.get("seconds")) for r in rows]
     recent = [s for s in secs[-5:] if math.isfinite(s)]
     per_gen = sum(recent) / len(recent) if recent else None
-    best = None
-    try:
-        best = json.loads((run_dir / BEST).read_text())
-    except (OSError, ValueError):
-        pass
+    best = best_error = None
+    if (run_dir / BEST).exists():
+        try:
+            best = json.loads((run_dir / BEST).read_text())
+            if not isinstance(best, dict) or not isinstance(best.get("fitness"), (int, float, str)):
+                raise ValueError("no fitness")
+        except (OSError, ValueError, UnicodeDecodeError) as e:  # damaged: said, not taken for "no best yet"
+            best = None
+            best_error = f"{run_dir / BEST} is unreadable ({'not valid JSON: truncated or corrupt' if isinstance(e, json.JSONDecodeError) else getattr(e, 'strerror', None) or e})"
     holder = lock.holder(run_dir)
     since = None
     if (run_dir / HISTORY).is_file():
@@ -72,6 +76,7 @@ def status(run_dir: Path) -> dict:
     return {"run_dir": str(run_dir), "scenario": cfg.run.scenario, "optimizer": cfg.run.optimizer,
             "state": state, "generations_done": done, "generations": target,
             "best": _float(best["fitness"]) if best else None, "best_generation": best.get("generation") if best else None,
+            "best_error": best_error,
             "seconds_per_generation": per_gen, "seconds_left": left if state in ("running", "stopped", "unknown") else 0.0 if
             state == "finished" else None,
             "last_generation_s_ago": since, "writer": holder,

@@ -16,6 +16,7 @@ import numpy as np
 from animata.creature import physics
 from animata.creature.loader import CreatureInfo, attach_creature
 from animata.errors import UserError
+from animata.quaternion import quat_mul
 from animata.world.scenario import Scenario, Solid
 
 _SHAPES = {"box": mujoco.mjtGeom.mjGEOM_BOX, "cylinder": mujoco.mjtGeom.mjGEOM_CYLINDER,
@@ -28,13 +29,6 @@ _INTEGRATORS = {"implicitfast": mujoco.mjtIntegrator.mjINT_IMPLICITFAST,
 def yaw_quat(yaw_deg: float) -> np.ndarray:
     h = math.radians(yaw_deg) / 2
     return np.array([math.cos(h), 0.0, 0.0, math.sin(h)])
-
-
-def quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    w1, x1, y1, z1 = a
-    w2, x2, y2, z2 = b
-    return np.array([w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2, w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
-                     w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2, w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2])
 
 
 @dataclass

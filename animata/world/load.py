@@ -44,7 +44,8 @@ def scenario_for(cfg: Config, saved: Path | None = None) -> scenario_mod.Scenari
 
 def scenario_bytes(name_or_path: str) -> bytes:
     """The text of a scenario file, or of the built-in scenario of that name (what a run saves)."""
-    return scenario_mod.source(name_or_path)[0].read_bytes()
+    from animata.storage import read_input
+    return read_input(scenario_mod.source(name_or_path)[0], "scenario file").encode()
 
 
 def _build(cfg: Config, scenario: scenario_mod.Scenario, creature_copy: Path | None) -> World:

@@ -4,13 +4,18 @@ Fields (all documented in docs/scenarios.md):
   name, description
   [world]  gravity, air_density, air_viscosity, floor (bool), floor_friction, floor_size,
            water_surface (z of the surface; absent = no water), terrain = [{shape, pos, size, euler}]
+  [water]  model (reactive | resistive: the water's force model, docs/water.md; absent = resistive,
+           the model every run before it had, so a run's saved scenario replays as it ran)
   [creatures] count, layout (row | ring), spacing, perceive_brightness, perceive_radius
   [[patterns]] name, start = [x, y], start_z, yaw_deg, lights = [{pos, brightness, falloff}]
                (the start patterns of eq. 13; start_z absent = the creature file's root height)
   [[obstacles]] shape (box | cylinder | sphere), pos, size, brightness (a negative light at its centre),
                falloff (m; 0 = eq. 1 exactly, > 0 scales Br by min(1, (falloff / r)^2))
-  [config.SECTION] config defaults this world asks for (e.g. [config.ann] light_gain = 8.0):
-               applied after the preset, before --config and the command line
+  [config.SECTION] config defaults this world asks for (e.g. [config.ann] light_gain = 8.0)
+  [fitness]    the world's fitness terms (the config's [fitness] keys, docs/config.md); the same as
+               [config.fitness]. Both are the scenario's recipe: applied over the built-in defaults,
+               below --preset, --config and the command line. Files that give the fitness keys under
+               [config.episode] (their old place) still load.
 """
 from __future__ import annotations
 
@@ -64,6 +69,8 @@ class Scenario:
     # kg/m^3. The creature's bodies are 1000 (the paper's), so 1000 makes it exactly neutral: under
     # water its feet press on nothing and it cannot walk on the bottom (docs/water.md).
     water_density: float = 1000.0
+    # "resistive" (drag and buoyancy) or "reactive" (those plus the added-mass forces; docs/water.md)
+    water_model: str = "resistive"
     terrain: list[Solid] = field(default_factory=list)
     n_creatures: int = 1
     spacing: float = 1.5  # body lengths: between neighbours (row) or the ring's radius (ring)
@@ -86,7 +93,9 @@ class Scenario:
         return out
 
 
-_TOP = {"name", "description", "world", "creatures", "patterns", "obstacles", "config"}
+_TOP = {"name", "description", "world", "water", "creatures", "patterns", "obstacles", "config", "fitness"}
+_WATER = {"model"}
+WATER_MODELS = ("resistive", "reactive")
 _WORLD = {"gravity", "air_density", "air_viscosity", "floor", "floor_friction", "floor_size", "water_surface", "water_density",
           "terrain"}
 _CREATURES = {"count", "layout", "spacing", "perceive_brightness", "perceive_radius"}
@@ -94,6 +103,10 @@ _PATTERN = {"name", "start", "start_z", "yaw_deg", "lights"}
 _LIGHT = {"pos", "brightness", "falloff"}
 _SOLID = {"shape", "pos", "size", "euler_deg", "brightness", "falloff"}
 _SIZES = {"box": 3, "cylinder": 2, "sphere": 1}
+
+
+MAX_GRAVITY = 1000.0  # m/s^2: about 100 g; beyond it no creature of ours stands, and MuJoCo's steps blow up
+MAX_REACH_M = 1e5  # a start farther out than this loses the millimetres of float64 the contacts need
 
 
 def _keys(d: dict, allowed: set, where: str, src: str) -> None:
@@ -155,9 +168,9 @@ def parse(data: dict, src: str) -> Scenario:
     for k in ("gravity", "air_density", "air_viscosity", "floor_friction", "floor_size"):
         if k in w:
             setattr(sc, k, _num(w[k], f"world.{k}", src))
-    if sc.gravity < 0:
+    if not 0 <= sc.gravity <= MAX_GRAVITY:
         raise UserError(f"{src}: 'world.gravity' is the downward acceleration (m/s^2, 9.81 on Earth) and "
-                        f"must be >= 0, got {sc.gravity:g}")
+                        f"must be in [0, {MAX_GRAVITY:g}], got {sc.gravity:g}")
     if sc.air_density < 0 or sc.air_viscosity < 0 or sc.floor_friction < 0 or sc.floor_size <= 0:
         raise UserError(f"{src}: world densities, viscosity and friction must be >= 0 and floor_size > 0")
     if "floor" in w:
@@ -174,6 +187,14 @@ def parse(data: dict, src: str) -> Scenario:
         if not 100.0 <= sc.water_density <= 5000.0:
             raise UserError(f"{src}: 'world.water_density' must be in [100, 5000] kg/m^3, got {sc.water_density:g}")
     sc.terrain = [_solid(t, f"world.terrain[{i}]", src) for i, t in enumerate(w.get("terrain", []))]
+    wt = data.get("water", {})
+    _keys(wt, _WATER, "water", src)
+    if wt and sc.water_surface is None:
+        raise UserError(f"{src}: a [water] table but no water: set 'world.water_surface' or drop [water]")
+    if "model" in wt:
+        if wt["model"] not in WATER_MODELS:
+            raise UserError(f"{src}: 'water.model' must be one of {', '.join(WATER_MODELS)}, got {wt['model']!r}")
+        sc.water_model = wt["model"]
     c = data.get("creatures", {})
     _keys(c, _CREATURES, "creatures", src)
     if "count" in c:
@@ -207,10 +228,25 @@ def parse(data: dict, src: str) -> Scenario:
                                    _vec(p.get("start", [0, 0]), 2, f"{where}.start", src),
                                    _num(p.get("yaw_deg", 0.0), f"{where}.yaw_deg", src), lights,
                                    None if sz is None else _num(sz, f"{where}.start_z", src)))
+    reach = sc.floor_size / 2 if sc.floor else MAX_REACH_M  # beyond the floor's edge it falls for ever
+    for i, pat in enumerate(sc.patterns):
+        if max(abs(pat.start[0]), abs(pat.start[1])) > reach:
+            raise UserError(f"{src}: 'patterns[{i}].start' = {list(pat.start)} is outside the world "
+                            f"({'the floor spans' if sc.floor else 'positions are kept within'} +-{reach:g} m)")
+        if pat.start_z is not None and abs(pat.start_z) > MAX_REACH_M:
+            raise UserError(f"{src}: 'patterns[{i}].start_z' = {pat.start_z:g} is outside the world (+-{MAX_REACH_M:g} m)")
     sc.obstacles = [_solid(o, f"obstacles[{i}]", src) for i, o in enumerate(data.get("obstacles", []))]
     cfg = data.get("config", {})
     if not isinstance(cfg, dict) or not all(isinstance(v, dict) for v in cfg.values()):
         raise UserError(f"{src}: 'config' must hold tables like [config.ann] (config sections)")
+    cfg = config_mod.upgrade(cfg, f"{src} [config]")  # fitness keys under [config.episode]: their old place
+    fit = data.get("fitness", {})
+    if not isinstance(fit, dict):
+        raise UserError(f"{src}: 'fitness' must be a table of fitness keys (docs/config.md)")
+    if fit:
+        if any(k in cfg.get("fitness", {}) and cfg["fitness"][k] != v for k, v in fit.items()):
+            raise UserError(f"{src}: [fitness] and [config.fitness] give different values; give one of them")
+        cfg = {**cfg, "fitness": {**cfg.get("fitness", {}), **fit}}
     config_mod.apply(config_mod.Config(), cfg, f"{src} [config]")  # unknown keys or types: refused now
     sc.config = cfg
     counts = [len(sc.all_lights(i)) for i in range(len(sc.patterns))]
@@ -237,9 +273,9 @@ def source(name_or_path: str) -> tuple[Path, str]:
     """(file, label for messages) of a scenario TOML file by path or a built-in scenario by name."""
     if name_or_path.endswith(".toml") or "/" in name_or_path:
         p = Path(name_or_path)
-        if not p.is_file():
+        if not p.exists() and not p.is_symlink():
             raise UserError(f"scenario file not found: {p}")
-        return p, str(p)
+        return p, str(p)  # a device, a folder or a FIFO: read_toml says which
     if name_or_path not in builtin_names():
         raise UserError(f"unknown scenario '{name_or_path}' (known: {', '.join(builtin_names())}; "
                         "or give a path to a scenario .toml)")
@@ -249,4 +285,4 @@ def source(name_or_path: str) -> tuple[Path, str]:
 def load(name_or_path: str) -> Scenario:
     """A built-in scenario by name, or a scenario TOML file by path."""
     p, label = source(name_or_path)
-    return parse(read_toml(p), label)
+    return parse(read_toml(p, "scenario file"), label)

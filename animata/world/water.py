@@ -22,6 +22,9 @@ Per element, per call:
 Element forces are summed per body into a force and a torque about the body's centre of
 mass ``xipos``, which is where MuJoCo applies ``xfrc_applied``.
 
+With ``reactive=True`` the reactive (added-mass) forces of elongated-body theory come on top
+(animata.world.reactive); without, this is the resistive model, kept bit for bit.
+
 The result is meant to be held for ``hold`` seconds (one control period): the waterline is
 then taken at mid-hold (``z + v_z hold / 2``) and drag is capped so that it cannot reverse a
 part within the hold. Both leave steady states untouched; see docs/water.md.
@@ -29,6 +32,7 @@ part within the hold. Both leave steady states untouched; see docs/water.md.
 
 from __future__ import annotations
 
+import copy
 import warnings
 
 import mujoco
@@ -92,7 +96,7 @@ def _exact_volume(gtype: int, size: np.ndarray) -> float:
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Cross product of component-first arrays (nsim, 3, ne)."""
-    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
+    out = np.empty(np.broadcast_shapes(a.shape, b.shape), dtype=np.result_type(a, b))
     out[:, 0] = a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1]
     out[:, 1] = a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2]
     out[:, 2] = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
@@ -131,13 +135,21 @@ class Water:
         light, fast parts; and the submerged fraction is taken at mid-hold,
         ``z + v_z hold / 2``, so held buoyancy does not lag and pump energy into heave.
         ``None`` disables both (plain forces of the current state).
+      reactive: add the reactive (added-mass) forces of Lighthill's elongated-body theory
+        (animata.world.reactive, docs/water.md): the lateral added mass of every element and the
+        momentum the trailing edges shed. Needs state between calls: call ``reset()`` when the
+        simulations start over, and pass ``rows`` to ``forces`` when a call holds only some of them.
+      period: seconds between two calls of ``forces`` (the control period); default ``hold``, else 1/60.
+      trailing_edges: (geom, sign) pairs: the end ``sign`` (+1 or -1) of the geom's long axis where
+        a body sheds its wake (a tail tip); only with ``reactive``.
     """
 
     def __init__(self, model: mujoco.MjModel, surface_z: float | None, density: float = 1000.0,
                  drag_normal: float = 1.0, drag_tangent: float = 0.1,
                  bodies: list[int] | None = None, linear_speed: float = 0.01,
                  slices: int = 4, geoms: list[int] | None = None,
-                 hold: float | None = 1.0 / 60.0):
+                 hold: float | None = 1.0 / 60.0, reactive: bool = False,
+                 period: float | None = None, trailing_edges: list[tuple[int, int]] | None = None):
         self.model = model
         self.surface_z = None if surface_z is None else float(surface_z)
         self.density = float(density)
@@ -165,6 +177,11 @@ class Water:
         self.bodies = np.array(sorted(body_set), dtype=int)
         self.geoms = np.array(geoms, dtype=int)
         self._build_elements()
+        self.reactive = None
+        if reactive:
+            from animata.world.reactive import Reactive
+            T = period if period is not None else (self.hold if self.hold is not None else 1.0 / 60.0)
+            self.reactive = Reactive(self, float(T), trailing_edges or [])
 
     # ---------------------------------------------------------------- precompute
     def _build_elements(self) -> None:
@@ -180,9 +197,11 @@ class Water:
             if gtype == _SPHERE:
                 r = size[0]
                 area = np.pi * r * r
+                vol = _exact_volume(gtype, size)
                 rows.append(dict(geom=gi, body=body, axis=2, oth=(0, 1), off=0.0,
-                                 vol=_exact_volume(gtype, size), ext=(r, r, r),
-                                 an=(area, area), at=area, rrot=r, kind=0, sphere=True))
+                                 vol=vol, ext=(r, r, r),
+                                 an=(area, area), at=area, rrot=r, kind=0, sphere=True,
+                                 ma=(0.5 * self.density * vol,) * 3, length=2.0 * r))
                 continue
             axis, half, oth, widths = _geom_profile(gtype, size)
             k = self.slices
@@ -197,9 +216,15 @@ class Water:
                 # a flow along other-axis 1 sees the width along other-axis 2, and vice versa
                 an = (np.sum(2.0 * w2) * ds, np.sum(2.0 * w1) * ds)
                 at = np.sum(w1 + w2) * ds  # mean diameter times length
+                # lateral added mass of the section (docs/water.md): an elliptic section of
+                # half-widths w1, w2 moving along normal 1 carries rho pi w2^2 per unit length
+                # (exact in potential flow; the same formula for box slices, a plate's value)
+                ma = (0.0, self.density * np.pi * np.sum(w2 * w2) * ds,
+                      self.density * np.pi * np.sum(w1 * w1) * ds)
                 parts.append(dict(off=0.5 * (edges[j] + edges[j + 1]),
                                   ext=(0.5 * (edges[j + 1] - edges[j]), w1.max(), w2.max()),
-                                  an=an, at=at, rrot=0.5 * (w1.mean() + w2.mean())))
+                                  an=an, at=at, rrot=0.5 * (w1.mean() + w2.mean()), ma=ma,
+                                  length=edges[j + 1] - edges[j]))
             vols = np.array(vols)
             vols *= _exact_volume(gtype, size) / vols.sum()  # exact total (MuJoCo's mass)
             for p, v in zip(parts, vols):
@@ -207,7 +232,8 @@ class Water:
                 ext[axis], ext[oth[0]], ext[oth[1]] = p["ext"]
                 rows.append(dict(geom=gi, body=body, axis=axis, oth=oth, off=p["off"], vol=v,
                                  ext=tuple(ext), an=p["an"], at=p["at"], rrot=p["rrot"],
-                                 kind=1 if gtype == _BOX else 0, sphere=False))
+                                 kind=1 if gtype == _BOX else 0, sphere=False, ma=p["ma"],
+                                 length=p["length"]))
         ne = len(rows)
         self.nelem = ne
         self.e_geom = np.array([r["geom"] for r in rows], dtype=int)
@@ -220,6 +246,9 @@ class Water:
         self.e_ext = np.array([r["ext"] for r in rows], dtype=float).reshape(ne, 3)
         self.e_box = np.array([r["kind"] == 1 for r in rows], dtype=bool)
         self.e_sphere = np.array([r["sphere"] for r in rows], dtype=bool)
+        # added mass (kg) along (long axis, normal 1, normal 2) and length along the long axis
+        self.e_ma = np.array([r["ma"] for r in rows], dtype=float).reshape(ne, 3)
+        self.e_len = np.array([r["length"] for r in rows], dtype=float)
         half_rho = 0.5 * self.density
         an = np.array([r["an"] for r in rows], dtype=float).reshape(ne, 2)
         at = np.array([r["at"] for r in rows], dtype=float)
@@ -289,6 +318,15 @@ class Water:
         depth = np.clip(self.surface_z - points[..., 2], 0.0, None)
         return self.density * self.gravity * depth
 
+    def in_float32(self) -> "Water":
+        """A shallow copy whose element tables are float32: fed float32 views, its hot path computes
+        in float32 (as the Warp engine does), moving half the bytes. The reactive model runs on it."""
+        twin = copy.copy(self)
+        for k, v in vars(self).items():
+            if isinstance(v, np.ndarray) and v.dtype == np.float64:
+                setattr(twin, k, v.astype(np.float32))
+        return twin
+
     def xipos_from(self, geom_xmat: np.ndarray, xpos: np.ndarray) -> np.ndarray:
         """Centres of mass (nsim, nb, 3) of the water bodies, rebuilt from xpos and geom_xmat.
 
@@ -328,8 +366,9 @@ class Water:
         u = np.clip((self.surface_z - (z - hz)) / (2.0 * hz), 0.0, 1.0)
         return np.where(self.e_box, u, u * u * (3.0 - 2.0 * u))
 
-    def _forces(self, geom_xpos, geom_xmat, cvel, subtree_com):
-        p, E, v, w = self._state(geom_xpos, geom_xmat, cvel, subtree_com)
+    def _resistive(self, p, E, v, w):
+        """Submerged fraction f, the velocity (vt, v1, v2) and the drag (ft, f1, f2) along the element's
+        axes (long axis, normal 1, normal 2), and krot (|tau| / |w|), each (nsim, ne)."""
         f = self._fraction(p, E, v[:, 2])  # (nsim, ne)
         # velocity in the element frame: components along (long axis, normal 1, normal 2)
         vt = _dot(E[:, 0], v)
@@ -350,11 +389,17 @@ class Water:
             # cap |F| <= m |v| / hold and |tau| <= I |w| / hold: no reversal within a hold
             fabs = np.sqrt(ft * ft + f1 * f1 + f2 * f2)
             cap = self.e_mass * vabs / self.hold
-            scale = cap / np.maximum(np.maximum(fabs, cap), 1e-300)  # 1 where fabs <= cap
+            tiny = 1e-300 if fabs.dtype == np.float64 else 1e-30  # float32: the reactive path
+            scale = cap / np.maximum(np.maximum(fabs, cap), tiny)  # 1 where fabs <= cap
             ft *= scale
             f1 *= scale
             f2 *= scale
             krot = np.minimum(krot, self.e_inertia / self.hold)
+        return f, vt, v1, v2, ft, f1, f2, krot
+
+    def _forces(self, geom_xpos, geom_xmat, cvel, subtree_com):
+        p, E, v, w = self._state(geom_xpos, geom_xmat, cvel, subtree_com)
+        f, vt, v1, v2, ft, f1, f2, krot = self._resistive(p, E, v, w)
         F = E[:, 0] * ft[:, None] + E[:, 1] * f1[:, None] + E[:, 2] * f2[:, None]
         F[:, 2] += self._buoy * f
         tau = -krot[:, None] * w
@@ -389,19 +434,27 @@ class Water:
 
     def _per_body(self, x: np.ndarray) -> np.ndarray:
         """(..., ne) element values -> (..., nb) per-body sums, each added in a fixed order."""
-        padded = np.concatenate([x, np.zeros(x.shape[:-1] + (1,))], axis=-1)
+        padded = np.concatenate([x, np.zeros(x.shape[:-1] + (1,), dtype=x.dtype)], axis=-1)
         acc = padded[..., self._slots[:, 0]]
         for k in range(1, self._slots.shape[1]):
             acc += padded[..., self._slots[:, k]]
         return acc
 
-    def forces(self, geom_xpos, geom_xmat, xpos, cvel, subtree_com, xipos=None) -> np.ndarray:
+    def reset(self) -> None:
+        """The simulations start over: the reactive forces forget their history (no-op without)."""
+        if self.reactive is not None:
+            self.reactive.reset()
+
+    def forces(self, geom_xpos, geom_xmat, xpos, cvel, subtree_com, xipos=None,
+               rows: slice | None = None) -> np.ndarray:
         """xfrc_applied (nsim, nbody, 6) from the batch views.
 
         Args (leading axis nsim, as ``Batch.bind`` gives them):
           geom_xpos (nsim, ngeom, 3), geom_xmat (nsim, ngeom, 9), xpos (nsim, nbody, 3),
           cvel (nsim, nbody, 6), subtree_com (nsim, nbody, 3); optionally
           xipos (nsim, nbody, 3), else rebuilt exactly from xpos and geom_xmat.
+          rows: which of the simulations whose history the reactive forces keep these are
+          (default the first nsim); unused without ``reactive``.
 
         Returns: force (world frame) and torque about each body's centre of mass xipos
         (where MuJoCo applies xfrc_applied): buoyancy + drag + rotational damping.
@@ -413,6 +466,9 @@ class Water:
         out = np.zeros((nsim, self.nbody, 6))
         if self.surface_z is None or self.nelem == 0:
             return out
+        if self.reactive is not None:
+            return self.reactive.forces(out, geom_xpos, geom_xmat, xpos, np.asarray(cvel),
+                                        np.asarray(subtree_com), xipos, rows)
         p, F, tau = self._forces(geom_xpos, geom_xmat, np.asarray(cvel),
                                  np.asarray(subtree_com))
         if xipos is None:

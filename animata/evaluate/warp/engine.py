@@ -1,7 +1,8 @@
 """The closed loop on MuJoCo Warp: n_individuals x n_patterns worlds live on one device, and every
 control period (sensors, ANN, CPG, torques, fluid forces, the physics substeps, the fitness sums)
-runs there as Warp kernels. Genomes go in once per generation; fitness, V, L and the unstable
-flags come out once. On a CUDA device the control period is captured once as a CUDA graph and
+runs there as Warp kernels, the fitness as the terms of animata/evaluate/warp/terms.py. Genomes go
+in once per generation; fitness, V, L (and the arrival and crowding scale) and the unstable flags
+come out once. On a CUDA device the control period is captured once as a CUDA graph and
 replayed every step.
 
 Reproducibility (docs/scaling.md, "The Warp engine"): the same genomes on the same device give
@@ -16,8 +17,8 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from animata import fitness as fitness_mod
 from animata.config import Config
+from animata.control.ann import TEMPERATURE
 from animata.control.controller import layout_for
 from animata.control.cpg import QUADRATURE_GAIN, inhibitor_table, start_state
 from animata.errors import UserError
@@ -66,6 +67,7 @@ class WarpSimulator:
         wp = init_warp()
         import mujoco_warp as mjw
         from animata.evaluate.warp import kernels as K
+        from animata.evaluate.warp import terms
         from animata.evaluate.warp.fluids import DeviceFluid
         self.wp, self.mjw, self.K = wp, mjw, K
         self.world, self.cfg = world, cfg
@@ -93,6 +95,7 @@ class WarpSimulator:
             water, air = fluids(world)
             self._tables(world, cfg, water)
             self.fluid = DeviceFluid(water, air, m)
+            self.fitness = self._fitness(terms, terms.fitness_options(cfg, world))
         self.graph = None
 
     # -- constant tables -------------------------------------------------------------------------
@@ -120,18 +123,16 @@ class WarpSimulator:
         self.x0 = wp.array(start_state(world.n_dof).astype(np.float32))
         rows, ndof, nsens = self.rows, world.n_dof, world.n_sensors
         f32 = wp.float32
-        self.reading = wp.zeros((rows, nsens, 3), dtype=f32)
+        self.reading = wp.zeros((rows, nsens, 4), dtype=f32)  # S_L, S_I, S_P, S_L-
         self.pos0 = wp.zeros((rows, nsens), dtype=wp.vec3)
         self.axis0 = wp.zeros((rows, nsens), dtype=wp.vec3)
         self.inputs = wp.zeros((rows, lay.n_inputs), dtype=f32)
         self.acts = []  # one output buffer per layer
         for r, c in lay.shapes:
-            self.acts.append(wp.zeros((rows, r + (lay.skip if len(self.acts) == 0 and lay.hidden else 0)), dtype=f32))
+            self.acts.append(wp.zeros((rows, r), dtype=f32))
         self.cx = wp.zeros((rows, ndof), dtype=f32)
         self.cz = wp.zeros((rows, ndof), dtype=f32)
         self.cy = wp.zeros((rows, ndof), dtype=f32)
-        self.V = wp.zeros(rows, dtype=wp.float64)
-        self.L = wp.zeros(rows, dtype=wp.float64)
         self.unstable = wp.zeros(self.nworld, dtype=wp.int32)
         self.genomes = wp.zeros((self.n_individuals, lay.n_genes), dtype=f32)
         sc = world.scenario
@@ -140,12 +141,26 @@ class WarpSimulator:
         self.rho_g = float(water.density * water.gravity) if self.has_water else 0.0
         self.perceive = (float(sc.perceive_brightness), float(sc.perceive_radius * world.creature.length_m))
         centred = cfg.ann.inputs == "centred"
-        self.gain = wp.vec3(cfg.ann.light_gain, 1.0, cfg.ann.pressure_gain)
+        self.gain = wp.vec3(cfg.ann.light_gain, 1.0, 1.0)
         self.rest = wp.vec3(0.0, 1.0, 0.0) if centred else wp.vec3(0.0, 0.0, 0.0)
         self.cos_rest = 1.0 if centred else 0.0
         self.synapse_kind = (3 if lay.medium else 2) if lay.phase else (1 if lay.motor else 0)
+        # sensors.medium_sensing = body: the mix reads the bodies' share in water (0 out of water)
+        self.reads_body = int(lay.medium and cfg.sensors.medium_sensing == "body")
+        self.creature_bodies = i32(world.creature_bodies)
+        self.medium = wp.zeros(rows, dtype=f32)
         self.dt = world.dt
         self.speed_limit2 = (cfg.episode.max_speed * world.creature.length_m * world.dt) ** 2
+
+    def _fitness(self, terms, opt):
+        """The fitness terms of opt on this engine's arrays."""
+        w, d = self.world, self.d
+        goal, has = terms.destination_table(self.lights.numpy()[:, :self.n_lights])
+        tab = terms.Tables(self.n_individuals, len(self.patterns), w.n_creatures, self.dt, self.sensor_sites,
+                           self.wp.array(np.asarray(w.root_body, dtype=np.int32)), self.creature_bodies,
+                           self.wp.array(goal, dtype=self.wp.vec3), self.wp.array(has))
+        frame = terms.Frame(d.site_xpos, d.xipos, d.subtree_com, self.pos0, self.axis0, self.reading)
+        return terms.DeviceFitness(opt, tab, frame)
 
     # -- one control period ----------------------------------------------------------------------
     def _period(self) -> None:
@@ -163,18 +178,20 @@ class WarpSimulator:
                   outputs=[self.inputs])
         x, offset = self.inputs, 0
         for i, (r, c) in enumerate(lay.shapes):
-            if i == len(lay.shapes) - 1 and i > 0 and lay.skip:
-                wp.launch(K.light_skip, dim=(rows, lay.skip), inputs=[self.reading, cfg.ann.light_gain, lay.hidden],
-                          outputs=[x])
-            wp.launch(K.dense, dim=(rows, r), inputs=[self.genomes, rpi, offset, c - 1, cfg.ann.temperature, x],
+            wp.launch(K.dense, dim=(rows, r), inputs=[self.genomes, rpi, offset, c - 1, TEMPERATURE, x],
                       outputs=[self.acts[i]])
             x, offset = self.acts[i], offset + r * c
+        if self.reads_body and self.has_water:
+            wp.launch(K.body_medium, dim=rows,
+                      inputs=[d.xpos, self.creature_bodies, self.creature_bodies.shape[1], n_cre, self.surface_z,
+                              self.rho_g, cfg.sensors.pressure_threshold], outputs=[self.medium])
         cp = cfg.cpg
         wp.launch(K.cpg_torques, dim=rows,
                   inputs=[x, self.genomes, rpi, lay.n_ann_genes, self.synapse_kind, self.table, self.n_inh,
                           cp.a, cp.tr, cp.ta, w.dt / cp.dt_substeps, cp.dt_substeps, cp.g_max, cp.b_min, cp.b_max,
-                          cp.posture, int(lay.posture), cp.phase_modulation, int(lay.modulation), cp.output_scale, QUADRATURE_GAIN, w.n_dof, n_cre,
-                          self.reading, w.n_sensors, self.actuators, self.cx, self.cz, self.cy],
+                          cp.posture, int(lay.posture), cp.output_scale, QUADRATURE_GAIN, w.n_dof, n_cre,
+                          self.reading, w.n_sensors, self.reads_body, self.medium, self.actuators, self.cx, self.cz,
+                          self.cy],
                   outputs=[d.ctrl])
         if self.fluid.active:
             self.fluid.apply(d, nw)
@@ -185,19 +202,21 @@ class WarpSimulator:
         self.mjw.kinematics(self.m, d)
         self.mjw.com_pos(self.m, d)
         self.mjw.com_vel(self.m, d)
-        wp.launch(K.account, dim=nw,
+        wp.launch(K.watch, dim=nw,
                   inputs=[d.site_xpos, d.qpos, self.sensor_sites, w.n_sensors, n_cre, self.nq, self.pos0,
-                          self.axis0, self.reading, self.dt, self.speed_limit2],
-                  outputs=[self.V, self.L, self.unstable])
+                          self.speed_limit2], outputs=[self.unstable])
+        self.fitness.accumulate()
 
     def _reset(self, genomes: np.ndarray) -> None:
         wp, mjw, w = self.wp, self.mjw, self.world
         self.genomes.assign(np.ascontiguousarray(genomes, dtype=np.float32))
         mjw.reset_data(self.m, self.d)
+        self.fluid.reset()
         wp.launch(self.K.start, dim=self.nworld,
                   inputs=[self.init_qpos, len(self.patterns), self.x0, w.n_creatures, w.n_dof, self.nq],
-                  outputs=[self.d.qpos, self.cx, self.cz, self.V, self.L, self.unstable])
+                  outputs=[self.d.qpos, self.cx, self.cz, self.unstable])
         mjw.forward(self.m, self.d)
+        self.fitness.reset()
 
     def _capture(self) -> None:
         """On CUDA: one control period as a graph (kernels are compiled by a first, uncaptured run)."""
@@ -232,16 +251,17 @@ class WarpSimulator:
                     observe(t, self.d)
                 if progress is not None:
                     progress(t + 1)
+            fitness, V, L, scale = self.fitness.finish()
             wp.synchronize_device(self.device)
-            V = self.V.numpy().reshape(self.n_individuals, n_pat, n_cre)
-            L = self.L.numpy().reshape(self.n_individuals, n_pat, n_cre)
+            shape = (self.n_individuals, n_pat, n_cre)
+            V, L = V.reshape(shape), L.reshape(shape)
+            scale = None if scale is None else scale.reshape(shape)
             unstable = self.unstable.numpy().astype(bool)
             unstable |= self._dropped()
             unstable |= ~np.isfinite(genomes).all(axis=1).repeat(n_pat)
-        fitness = fitness_mod.fitness(V, L)  # eq. (13), in float64 on the host
         bad = unstable.reshape(self.n_individuals, n_pat).any(axis=1)
         fitness = np.where(bad | ~np.isfinite(fitness), -np.inf, fitness)
-        return EpisodeResult(fitness=fitness, V=V, L=L, unstable=bad)
+        return EpisodeResult(fitness=fitness, V=V, L=L, unstable=bad, scale=scale)
 
     def _dropped(self) -> np.ndarray:
         """(nworld,) True where MuJoCo Warp dropped contacts or constraint rows (see _DROPPED)."""

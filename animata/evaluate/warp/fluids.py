@@ -22,9 +22,19 @@ def water_forces(geom_xpos: wp.array2d(dtype=wp.vec3), geom_xmat: wp.array2d(dty
                  e_mass: wp.array(dtype=wp.float32), e_inertia: wp.array(dtype=wp.float32),
                  e_buoy: wp.array(dtype=wp.float32),
                  surface_z: wp.float32, lin: wp.float32, hold: wp.float32,
+                 reactive: int, period: wp.float32, grav: wp.float32, e_ma: wp.array(dtype=wp.vec3), e_tip: wp.array(dtype=wp.int32),
+                 t_lever: wp.array(dtype=wp.float32), t_sign: wp.array(dtype=wp.float32),
+                 t_m: wp.array(dtype=wp.vec2), fresh: wp.array2d(dtype=wp.int32),
+                 v_prev: wp.array2d(dtype=wp.vec3), P_prev: wp.array2d(dtype=wp.vec3),
+                 F_prev: wp.array2d(dtype=wp.vec3), W_prev: wp.array2d(dtype=wp.vec3),
                  xfrc: wp.array2d(dtype=wp.spatial_vector)):
-    """Buoyancy, drag and rotational damping of one body (Water._forces, then the per-body sums)."""
+    """Buoyancy, drag and rotational damping of one body (Water._forces, then the per-body sums), and
+    with reactive != 0 the reactive forces of animata.world.reactive (its history per element in
+    v_prev, P_prev, F_prev, W_prev, written by the element's own body's thread)."""
     w, i = wp.tid()
+    new_start = False
+    if reactive != 0:  # the history exists for every world only then (DeviceFluid._state)
+        new_start = fresh[w, i] != 0
     body = b_list[i]
     com = xipos[w, body]
     F = wp.vec3(0.0, 0.0, 0.0)
@@ -83,8 +93,53 @@ def water_forces(geom_xpos: wp.array2d(dtype=wp.vec3), geom_xmat: wp.array2d(dty
                 f2 = f2 * sc
                 krot = wp.min(krot, e_inertia[e] / hold)
             Fe = E0 * ft + E1 * f1 + E2 * f2 + wp.vec3(0.0, 0.0, e_buoy[e] * f)
-            F = F + Fe
-            T = T + wp.cross(p - com, Fe) - krot * om
+            if reactive == 0:
+                F = F + Fe
+                T = T + wp.cross(p - com, Fe) - krot * om
+            else:
+                ma = e_ma[e]
+                mt = f * ma[0]
+                m1 = f * ma[1]
+                m2 = f * ma[2]
+                P = E0 * (mt * vt) + E1 * (m1 * v1) + E2 * (m2 * v2)
+                vp = v
+                Pp = P
+                Fp = wp.vec3(0.0, 0.0, 0.0)
+                Wp = wp.vec3(0.0, 0.0, e_mass[e] * grav)  # at a start the other forces are the weight
+                if not new_start:
+                    vp = v_prev[w, e]
+                    Pp = P_prev[w, e]
+                    Fp = F_prev[w, e]
+                    Wp = W_prev[w, e]
+                a = (v - vp) / period
+                X = (P - Pp) / period - (E0 * (mt * wp.dot(E0, a)) + E1 * (m1 * wp.dot(E1, a))
+                                         + E2 * (m2 * wp.dot(E2, a)))
+                me = e_mass[e]
+                Y = me * a - Fp + (Fe - Wp) - X
+                Fr = -(E0 * (mt / (me + mt) * wp.dot(E0, Y)) + E1 * (m1 / (me + m1) * wp.dot(E1, Y))
+                       + E2 * (m2 / (me + m2) * wp.dot(E2, Y))) - X
+                v_prev[w, e] = v
+                P_prev[w, e] = P
+                F_prev[w, e] = Fr
+                W_prev[w, e] = Fe
+                tq = wp.cross(P, v) - krot * om  # Munk's couple and the rotational damping
+                Fe = Fe + Fr
+                k = e_tip[e]
+                if k >= 0:  # a trailing edge: the momentum shed into the wake
+                    lever = E0 * t_lever[k]
+                    vtip = v + wp.cross(om, lever)
+                    tt = E0 * (-t_sign[k])
+                    u = wp.max(wp.dot(tt, vtip), wp.float32(0.0))
+                    mq1 = t_m[k][0] * wp.dot(E1, vtip)
+                    mq2 = t_m[k][1] * wp.dot(E2, vtip)
+                    Ft = (E1 * mq1 + E2 * mq2) * (-(u * f)) + tt * (wp.float32(0.5) * f * (mq1 * wp.dot(E1, vtip)
+                                                                                       + mq2 * wp.dot(E2, vtip)))
+                    Fe = Fe + Ft
+                    tq = tq + wp.cross(lever, Ft)
+                F = F + Fe
+                T = T + wp.cross(p - com, Fe) + tq
+    if new_start:
+        fresh[w, i] = 0
     xfrc[w, body] = wp.spatial_vector(F, T)
 
 
@@ -132,9 +187,39 @@ class DeviceFluid:
             self.surface_z = float(water.surface_z)
             self.lin = float(water.linear_speed)
             self.hold = -1.0 if water.hold is None else float(water.hold)
+            r = water.reactive
+            self.reactive = int(r is not None)
+            self.period = float(r.period) if r is not None else 1.0
+            self.grav = float(water.gravity)
+            tip = np.full(ne, -1)
+            if r is not None and r.t_elem.size:
+                tip[r.t_elem] = np.arange(r.t_elem.size)
+            nt = max(r.t_elem.size if r is not None else 0, 1)
+            pad = lambda a, n: np.zeros(n) if a is None or not a.size else a  # noqa: E731
+            self.tables.update(
+                e_ma=wp.array(np.ascontiguousarray(water.e_ma, dtype=np.float32), dtype=wp.vec3),
+                e_tip=_i32(tip), t_lever=_f32(pad(None if r is None else r.t_lever, nt)),
+                t_sign=_f32(pad(None if r is None else r.t_sign, nt)),
+                t_m=wp.array(np.ascontiguousarray(r.t_m.T if r is not None and r.t_elem.size else np.zeros((nt, 2)),
+                                                  dtype=np.float32), dtype=wp.vec2))
+            self._state_n = 0
         elif air is not None:
             self.n_bodies = len(air.bodies)
             self.air_tables = (_i32(air.bodies), _i32(air.root), _f32(air.k))
+
+    def _state(self, nworld: int) -> None:
+        """The reactive forces' history for nworld worlds (all of it fresh when it is new)."""
+        if self._state_n == nworld:
+            return
+        ne, n = self.water.nelem, (nworld if self.reactive else 1)
+        self.fresh = wp.ones((n, self.n_bodies), dtype=wp.int32)
+        self.hist = [wp.zeros((n, ne), dtype=wp.vec3) for _ in range(4)]
+        self._state_n = nworld
+
+    def reset(self) -> None:
+        """The worlds start over: the reactive forces forget their history."""
+        if self.water is not None and self._state_n:
+            self.fresh.fill_(1)
 
     @property
     def active(self) -> bool:
@@ -143,13 +228,15 @@ class DeviceFluid:
     def apply(self, d, nworld: int) -> None:
         """Write the fluid's forces into d.xfrc_applied for every world."""
         if self.water is not None:
+            self._state(nworld)
             t = self.tables
             wp.launch(water_forces, dim=(nworld, self.n_bodies),
                       inputs=[d.geom_xpos, d.geom_xmat, d.cvel, d.subtree_com, d.xipos, t["b_list"], t["slots"],
                               self.n_slots, t["e_geom"], t["e_cols"], t["e_body"], t["e_root"], t["e_off"],
                               t["e_ext"], t["e_box"], t["e_sphere"], t["e_kt"], t["e_kn"], t["e_krot"],
                               t["e_rrot"], t["e_mass"], t["e_inertia"], t["e_buoy"], self.surface_z, self.lin,
-                              self.hold],
+                              self.hold, self.reactive, self.period, self.grav, t["e_ma"], t["e_tip"], t["t_lever"],
+                              t["t_sign"], t["t_m"], self.fresh, *self.hist],
                       outputs=[d.xfrc_applied])
         elif self.air is not None:
             bodies, roots, k = self.air_tables

@@ -1,6 +1,7 @@
 """The closed loop's own arithmetic as Warp kernels: sensors (eq. 1-3), ANN (eq. 4-5), CPG (eq. 6-8)
-with its torques, and the fitness terms (eq. 11-12). The same formulas as animata/sensors.py,
-animata/control/ and animata/fitness.py, row for row, in float32 (MuJoCo Warp's precision).
+with its torques, and the stability flags. The same formulas as animata/sensors.py and
+animata/control/, row for row, in float32 (MuJoCo Warp's precision). The fitness terms are in
+animata/evaluate/warp/terms.py.
 
 Indexing: world w = individual * n_patterns + pattern (as the C engine's simulations); a
 controller row is (world, creature), row = w * n_creatures + k. Every thread writes only its own
@@ -22,7 +23,8 @@ def sense(site_xpos: wp.array2d(dtype=wp.vec3), site_xmat: wp.array2d(dtype=wp.m
           n_cre: int,
           reading: wp.array3d(dtype=wp.float32), pos0: wp.array2d(dtype=wp.vec3),
           axis0: wp.array2d(dtype=wp.vec3)):
-    """One sensor of one creature of one world: S_L (eq. 1), S_I (eq. 2), S_P (eq. 3)."""
+    """One sensor of one creature of one world: S_L (eq. 1), S_I (eq. 2), S_P (eq. 3), and S_L-
+    (eq. 1 over the negative lights alone, clipped to [-1, 0]: sensors.light_strengths)."""
     w, k, s = wp.tid()
     row = w * n_cre + k
     sid = sensor_sites[k, s]
@@ -30,6 +32,7 @@ def sense(site_xpos: wp.array2d(dtype=wp.vec3), site_xmat: wp.array2d(dtype=wp.m
     m = site_xmat[w, sid]
     ax = wp.vec3(m[0, 0], m[1, 0], m[2, 0])  # the site's x axis: the optical axis
     sl = wp.float32(0.0)
+    sn = wp.float32(0.0)  # the negative lights' share alone (S_L-, ann.negative_light_input)
     for j in range(n_lights + n_others):
         q = wp.vec3(0.0, 0.0, 0.0)
         br = wp.float32(0.0)
@@ -50,7 +53,10 @@ def sense(site_xpos: wp.array2d(dtype=wp.vec3), site_xmat: wp.array2d(dtype=wp.m
             scale = wp.min(wp.float32(1.0), (r0 / r) * (r0 / r))
         if c > wp.float32(0.0):
             sl += br * scale * c
+            if br < wp.float32(0.0):
+                sn += br * scale * c
     reading[row, s, 0] = wp.clamp(sl, wp.float32(-1.0), wp.float32(1.0))
+    reading[row, s, 3] = wp.clamp(sn, wp.float32(-1.0), wp.float32(0.0))
     reading[row, s, 1] = m[2, 2]  # the site's z axis against world up
     sp = wp.float32(0.0)
     if has_water != 0:
@@ -69,7 +75,8 @@ def ann_inputs(reading: wp.array3d(dtype=wp.float32), qpos: wp.array2d(dtype=wp.
                omega_max: wp.float32, n_sens: int, n_dof: int, n_cre: int,
                inputs: wp.array2d(dtype=wp.float32)):
     """Table 2's inputs of one row: S_L, S_I, S_P per sensor (gained, centred), cos(theta_A) and
-    omega_A / omega_max per DOF, as animata.control.policy.Policy.act builds them."""
+    omega_A / omega_max per DOF, then with ann.negative_light_input S_L- per sensor at the light's
+    gain, as animata.control.policy.Policy.act builds them."""
     row, j = wp.tid()
     w = row // n_cre
     k = row - w * n_cre
@@ -81,18 +88,12 @@ def ann_inputs(reading: wp.array3d(dtype=wp.float32), qpos: wp.array2d(dtype=wp.
     elif j < 3 * n_sens + n_dof:
         i = j - 3 * n_sens
         v = wp.cos(qpos[w, dof_qpos[k, i]]) - cos_rest
-    else:
+    elif j < 3 * n_sens + 2 * n_dof:
         i = j - 3 * n_sens - n_dof
         v = wp.clamp(qvel[w, dof_qvel[k, i]] / omega_max, wp.float32(-1.0), wp.float32(1.0))
+    else:
+        v = reading[row, j - 3 * n_sens - 2 * n_dof, 3] * gain[0]
     inputs[row, j] = v
-
-
-@wp.kernel
-def light_skip(reading: wp.array3d(dtype=wp.float32), gain: wp.float32, col0: int,
-               hidden: wp.array2d(dtype=wp.float32)):
-    """ann.light_skip: each sensor's gained S_L beside the hidden outputs, read by the last layer."""
-    row, s = wp.tid()
-    hidden[row, col0 + s] = reading[row, s, 0] * gain
 
 
 @wp.kernel
@@ -110,22 +111,40 @@ def dense(genomes: wp.array2d(dtype=wp.float32), rows_per_individual: int, offse
 
 
 @wp.kernel
+def body_medium(xpos: wp.array2d(dtype=wp.vec3), creature_bodies: wp.array2d(dtype=wp.int32), n_bodies: int,
+                n_cre: int, surface_z: wp.float32, rho_g: wp.float32, p_threshold: wp.float32,
+                medium: wp.array(dtype=wp.float32)):
+    """sensors.medium_sensing = body: the share of one row's bodies in water by eq. (3)'s test on
+    each body's origin (animata.control.policy.body_medium); called only where there is water."""
+    row = wp.tid()
+    w = row // n_cre
+    k = row - w * n_cre
+    n = wp.float32(0.0)
+    for b in range(n_bodies):
+        depth = wp.max(surface_z - xpos[w, creature_bodies[k, b]][2], wp.float32(0.0))
+        if rho_g * depth > p_threshold:
+            n += wp.float32(1.0)
+    medium[row] = n / wp.float32(n_bodies)
+
+
+@wp.kernel
 def cpg_torques(out: wp.array2d(dtype=wp.float32), genomes: wp.array2d(dtype=wp.float32),
                 rows_per_individual: int, synapse0: int, synapse_kind: int,
                 table: wp.array2d(dtype=wp.int32), n_inh: int,
                 a: wp.float32, tr: wp.float32, ta: wp.float32, h: wp.float32, substeps: int,
                 g_max: wp.float32, b_min: wp.float32, b_max: wp.float32, posture: wp.float32, has_posture: int,
-                modulation: wp.float32, has_modulation: int,
                 scale: wp.float32, quadrature_gain: wp.float32, n_dof: int, n_cre: int,
                 reading: wp.array3d(dtype=wp.float32), n_sens: int,
+                reads_body: int, medium: wp.array(dtype=wp.float32),
                 actuators: wp.array2d(dtype=wp.int32),
                 x: wp.array2d(dtype=wp.float32), z: wp.array2d(dtype=wp.float32),
                 y: wp.array2d(dtype=wp.float32), ctrl: wp.array2d(dtype=wp.float32)):
     """One row's CPG over one control period (eq. 6-8, explicit Euler substeps) and its torques.
 
     synapse_kind: 0 = no motor synapses, 1 = one motor synapse per DOF, 2 = phase synapses (c, s),
-    3 = a land and a water set of them mixed by the row's mean S_P (cpg.medium_synapses).
-    has_posture / has_modulation: 0 or 1, the ANN outputs' layout (animata.control.controller.Layout)."""
+    3 = a land and a water set of them mixed by the row's mean S_P (cpg.medium_synapses), or with
+    reads_body by medium[row], the share of its bodies in water (sensors.medium_sensing = body).
+    has_posture: 0 or 1, the ANN outputs' layout (animata.control.controller.Layout)."""
     row = wp.tid()
     w = row // n_cre
     k = row - w * n_cre
@@ -148,9 +167,12 @@ def cpg_torques(out: wp.array2d(dtype=wp.float32), genomes: wp.array2d(dtype=wp.
             z[row, i] = zi + h * dz
     p = wp.float32(0.0)  # the medium: mean S_P of the row's sensors (synapse_kind 3)
     if synapse_kind == 3:
-        for j in range(n_sens):
-            p += reading[row, j, 2]
-        p = p / wp.float32(n_sens)
+        if reads_body != 0:
+            p = medium[row]
+        else:
+            for j in range(n_sens):
+                p += reading[row, j, 2]
+            p = p / wp.float32(n_sens)
     for i in range(n_dof):
         u = wp.max(x[row, i], wp.float32(0.0)) - z[row, i]
         if synapse_kind >= 2:
@@ -160,8 +182,6 @@ def cpg_torques(out: wp.array2d(dtype=wp.float32), genomes: wp.array2d(dtype=wp.
             if synapse_kind == 3:
                 cm = (wp.float32(1.0) - p) * cm + p * genomes[ind, synapse0 + 2 * n_dof + i]
                 s = (wp.float32(1.0) - p) * s + p * genomes[ind, synapse0 + 3 * n_dof + i]
-            if has_modulation != 0:  # cpg.phase_modulation: the ANN shifts the quadrature synapse
-                s = s + modulation * (wp.float32(2.0) * out[row, (2 + has_posture) * n_dof + i] - wp.float32(1.0))
             u = cm * u + s * (quadrature_gain * (z[row, i] - z[row, partner]))
         u = u / scale
         if has_posture != 0:
@@ -173,26 +193,18 @@ def cpg_torques(out: wp.array2d(dtype=wp.float32), genomes: wp.array2d(dtype=wp.
 
 
 @wp.kernel
-def account(site_xpos: wp.array2d(dtype=wp.vec3), qpos: wp.array2d(dtype=wp.float32),
-            sensor_sites: wp.array2d(dtype=wp.int32), n_sens: int, n_cre: int, nq: int,
-            pos0: wp.array2d(dtype=wp.vec3), axis0: wp.array2d(dtype=wp.vec3),
-            reading: wp.array3d(dtype=wp.float32), dt: wp.float32, speed_limit2: wp.float32,
-            V: wp.array(dtype=wp.float64), L: wp.array(dtype=wp.float64), unstable: wp.array(dtype=wp.int32)):
-    """One world's fitness terms of the control period just stepped (eq. 11-12), and its flags: a
-    sensor faster than episode.max_speed, or a non-finite state, marks the world unstable."""
+def watch(site_xpos: wp.array2d(dtype=wp.vec3), qpos: wp.array2d(dtype=wp.float32),
+          sensor_sites: wp.array2d(dtype=wp.int32), n_sens: int, n_cre: int, nq: int,
+          pos0: wp.array2d(dtype=wp.vec3), speed_limit2: wp.float32, unstable: wp.array(dtype=wp.int32)):
+    """One world's flags of the control period just stepped: a sensor faster than
+    episode.max_speed, or a non-finite state, marks it unstable."""
     w = wp.tid()
     jump = wp.float32(0.0)
     for k in range(n_cre):
         row = w * n_cre + k
-        v = wp.float32(0.0)
-        lt = wp.float32(0.0)
         for s in range(n_sens):
             d = site_xpos[w, sensor_sites[k, s]] - pos0[row, s]
             jump = wp.max(jump, wp.dot(d, d))
-            v += wp.dot(d / dt, axis0[row, s])
-            lt += reading[row, s, 0]
-        V[row] = V[row] + wp.float64(v)
-        L[row] = L[row] + wp.float64(lt)
     bad = jump > speed_limit2
     for q in range(nq):
         if not wp.isfinite(qpos[w, q]):
@@ -204,9 +216,8 @@ def account(site_xpos: wp.array2d(dtype=wp.vec3), qpos: wp.array2d(dtype=wp.floa
 @wp.kernel
 def start(init_qpos: wp.array2d(dtype=wp.float32), n_patterns: int, x0: wp.array(dtype=wp.float32),
           n_cre: int, n_dof: int, nq: int, qpos: wp.array2d(dtype=wp.float32),
-          x: wp.array2d(dtype=wp.float32), z: wp.array2d(dtype=wp.float32),
-          V: wp.array(dtype=wp.float64), L: wp.array(dtype=wp.float64), unstable: wp.array(dtype=wp.int32)):
-    """A world at the start of its episode: its pattern's pose, CPGs at their start state, sums 0."""
+          x: wp.array2d(dtype=wp.float32), z: wp.array2d(dtype=wp.float32), unstable: wp.array(dtype=wp.int32)):
+    """A world at the start of its episode: its pattern's pose, CPGs at their start state."""
     w = wp.tid()
     p = w % n_patterns
     for q in range(nq):
@@ -216,6 +227,4 @@ def start(init_qpos: wp.array2d(dtype=wp.float32), n_patterns: int, x0: wp.array
         for i in range(n_dof):
             x[row, i] = x0[i]
             z[row, i] = wp.float32(0.0)
-        V[row] = wp.float64(0.0)
-        L[row] = wp.float64(0.0)
     unstable[w] = 0

@@ -1,13 +1,14 @@
-"""The fitness of eq. (11)-(13).
+"""The fitness of eq. (11)-(13), vectorised over a batch: the arithmetic the terms
+(animata/fitness/terms.py) are made of.
 
 V = sum over steps and sensors of the propulsive velocity component: the velocity of each sensor
 projected on its own optical axis (the direction the creature "looks" and pushes toward; Fig. 3 is
 lost, docs/paper.md). L = sum over steps and sensors of S_L. f = sum over start patterns of V_p L_p.
 
-Beyond the paper (off by default): episode.arrival_weight w scales each V_p L_p by 1 + w a_p, where
+Beyond the paper (off by default; the [fitness] section, docs/config.md): fitness.arrival_weight w scales each V_p L_p by 1 + w a_p, where
 a_p is the share of the start distance to the destination that the creature has closed by the end
-(docs/paper.md, "Arriving counts"), or with episode.arrival_measure = "mean" that share averaged
-over every control period ("Staying counts"). episode.propulsion_axis = "destination" projects
+(docs/paper.md, "Arriving counts"), or with fitness.arrival_measure = "mean" that share averaged
+over every control period ("Staying counts"). fitness.propulsion_axis = "destination" projects
 eq. (11) on the direction to the destination instead of the optical axis ("Propulsion toward the
 destination").
 """
@@ -16,13 +17,25 @@ from __future__ import annotations
 import numpy as np
 
 
+def destinations(lights: np.ndarray) -> np.ndarray:
+    """(nsim, 3) the destination of each simulation: its brightest positive light, as
+    `animata analyze` picks it (the first of equals); NaN where it has none. lights: (nsim, nl, 5)."""
+    br = lights[..., 3]
+    goal = np.full((len(lights), 3), np.nan)
+    has = (br > 0).any(axis=1)
+    if has.any():
+        pick = np.argmax(np.where(br > 0, br, -np.inf), axis=1)
+        goal[has] = lights[np.arange(len(lights)), pick, :3][has]
+    return goal
+
+
 def propulsive_velocity(pos0: np.ndarray, pos1: np.ndarray, axis0: np.ndarray, dt: float,
                         horizontal: bool = False) -> np.ndarray:
     """Per-step term of eq. (11), summed over the sensor axis (-2): sensor velocity . sensor axis.
 
     pos0, pos1: (..., n_sensors, 3) sensor positions at the start and end of the control period;
     axis0: (..., n_sensors, 3) optical axes at the start. horizontal: both projected on the ground
-    plane first (episode.propulsion_plane = "horizontal"). Returns (...).
+    plane first (fitness.propulsion_plane = "horizontal"). Returns (...).
     """
     d = 2 if horizontal else 3  # x, y (, z): a slice of all three is the literal term exactly
     # The sums in one fixed order (x + y + z per sensor, then sensor by sensor), not einsum's: its
@@ -40,7 +53,7 @@ def propulsive_velocity(pos0: np.ndarray, pos1: np.ndarray, axis0: np.ndarray, d
 
 
 def toward(pos: np.ndarray, goal: np.ndarray, axis: np.ndarray) -> np.ndarray:
-    """Unit horizontal directions from sensors to their destination (episode.propulsion_axis =
+    """Unit horizontal directions from sensors to their destination (fitness.propulsion_axis =
     "destination"). pos, axis: (n, ..., 3) sensor positions and optical axes; goal: (n, 3), NaN where
     a simulation has no destination: there the optical axis is kept. A sensor at the destination's
     own x, y gets a zero direction (it cannot approach further)."""
@@ -67,7 +80,7 @@ def arrival(d_start: np.ndarray, d_end: np.ndarray) -> np.ndarray:
 
 def crowded(points: np.ndarray, distance: float) -> np.ndarray:
     """(n, ncre) bool: creature k has a body centre of mass within `distance` (metres) of one of
-    another creature's (episode.crowding_weight). points: (n, ncre, nb, 3) body centres of mass.
+    another creature's (fitness.crowding_weight). points: (n, ncre, nb, 3) body centres of mass.
 
     All pairs at once as |a|^2 + |b|^2 - 2 a.b (one batched matrix product): for eight
     salamanders that is 136 x 136 distances a simulation."""
@@ -100,7 +113,7 @@ def pattern_fitness(V: np.ndarray, L: np.ndarray, scale: np.ndarray | None = Non
                     swarm: str = "sum") -> np.ndarray:
     """Each pattern's share of the fitness, (n_individuals, n_patterns): its creatures' products
     summed (swarm = "sum"), or n_creatures times the weakest creature's (swarm = "weakest",
-    episode.swarm_fitness: a swarm scores as well as its worst member does, on the scale of the sum)."""
+    fitness.creatures: a swarm scores as well as its worst member does, on the scale of the sum)."""
     p = products(V, L, scale)
     return p.sum(axis=2) if swarm == "sum" else p.shape[2] * p.min(axis=2)
 

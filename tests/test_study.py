@@ -1,0 +1,201 @@
+"""Studies: every study file validates; a tiny study runs end to end, is killed midway and resumes to
+the same numbers; the report's figures are recomputed from the runs; bad study files are refused in
+one line."""
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from animata.study import measure, report, runner, spec
+from animata.world import scenario as scenario_mod
+
+ANIMATA = [sys.executable, "-m", "animata"]
+
+TINY = """
+name = "tiny"
+behaviour = "a tiny study for the tests"
+seeds = [3, 4]
+check_every = 1
+
+[[stages]]
+name = "first"
+scenario = "ground"
+set = { "ga.population" = 4, "episode.steps" = 30 }
+generations = 2
+
+[[stages]]
+name = "second"
+scenario = "ground"
+set = { "ga.population" = 4, "episode.steps" = 30 }
+generations = 1
+init_from = "stage:first"
+
+[[tests]]
+name = "pursuit"
+kind = "bearings"
+control = "optical"
+yaws = [60.0, -120.0]
+seconds = 1.0
+bars = [{ metric = "heading_error_deg", max = 170.0 }, { metric = "progress_bl", min = -1.0 }]
+"""
+
+
+@pytest.mark.parametrize("name", spec.names())
+def test_every_study_file_validates(name):
+    s = spec.load(name)
+    assert len(s.seeds) >= spec.MIN_SEEDS
+    for st in s.stages:
+        cfg = runner.stage_config(s, st, s.seeds[0])  # the recipe, preset and sets resolve to a valid config
+        assert cfg.run.generations >= 1
+        if st.scenario.endswith(".toml"):
+            assert Path(st.scenario).is_file(), st.scenario
+    for t in s.tests:
+        if "scenario" in t.params:
+            sc = scenario_mod.load(t.params["scenario"])
+            assert sc.patterns
+            # a test set is never a training set: no stage trains on the held-out file
+            assert all(Path(st.scenario).resolve() != Path(t.params["scenario"]).resolve() for st in s.stages)
+        for b in t.bars:
+            assert b.metric in measure.METRICS[t.kind]
+
+
+def test_ground_held_out_bearings_are_not_trained_on():
+    s = spec.load("ground")
+    trained = {p.yaw_deg for p in scenario_mod.load("ground").patterns}
+    validation = {90.0, -90.0, 135.0, -135.0}  # the bearings that chose the ground recipe
+    for t in s.tests:
+        assert not set(t.params["yaws"]) & (trained | validation)
+
+
+def _bad(tmp_path, text: str) -> subprocess.CompletedProcess:
+    p = tmp_path / "bad.toml"
+    p.write_text(text)
+    return subprocess.run([*ANIMATA, "study", "run", str(p), "--out", str(tmp_path / "out")], capture_output=True,
+                          text=True, timeout=120)
+
+
+@pytest.mark.parametrize("edit, fragment", [
+    (("kind = \"bearings\"", "kind = \"teleport\""), "'kind' must be one of"),
+    (("metric = \"heading_error_deg\"", "metric = \"happiness\""), "is not measured by kind"),
+    (("init_from = \"stage:first\"", "init_from = \"stage:nowhere\""), "names no earlier stage"),
+    (("seeds = [3, 4]", "seeds = [3, 3]"), "repeats a seed"),
+    (("check_every = 1", "check_every = -1"), "'check_every' must be an integer"),
+    (("seconds = 1.0", "seconds = 1.0\nwings = 2"), "unknown key(s) wings"),
+])
+def test_bad_study_file_is_refused_in_one_line(tmp_path, edit, fragment):
+    r = _bad(tmp_path, TINY.replace(*edit))
+    assert r.returncode == 2, r.stderr
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and fragment in lines[0], r.stderr
+    assert not (tmp_path / "out").exists()  # nothing written
+
+
+def test_unknown_study_named(tmp_path):
+    r = subprocess.run([*ANIMATA, "study", "report", "no-such-study"], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2 and "unknown study 'no-such-study'" in r.stderr and "ground" in r.stderr
+
+
+def _study_file(tmp_path) -> Path:
+    p = tmp_path / "tiny.toml"
+    p.write_text(TINY)
+    return p
+
+
+def _numbers(out: Path, s) -> dict:
+    """What must not depend on an interruption: every history row but its timings, every best genome,
+    every check's figures."""
+    got = {}
+    for seed in s.seeds:
+        for st in s.stages:
+            d = runner.stage_dir(out, seed, st)
+            with open(d / "history.csv", newline="") as fh:
+                got[seed, st.name, "history"] = [(r["generation"], r["best"], r["mean"], r["std"], r["best_so_far"])
+                                                 for r in csv.DictReader(fh)]
+            got[seed, st.name, "best"] = json.loads((d / "best.json").read_text())["genome"]
+        checks = json.loads((out / f"seed-{seed}" / runner.CHECKS).read_text())
+        got[seed, "checks"] = [(c["stage"], c["generation"], c["tests"]) for c in checks]
+        got[seed, "final"] = json.loads((out / f"seed-{seed}" / runner.FINAL).read_text())["tests"]["pursuit"]["metrics"]
+    return got
+
+
+@pytest.mark.slow
+def test_tiny_study_killed_midway_resumes_to_the_same_numbers(tmp_path):
+    study_path = _study_file(tmp_path)
+    s = spec.load(str(study_path))
+    whole, cut = tmp_path / "whole", tmp_path / "cut"
+    r = subprocess.run([*ANIMATA, "study", "run", str(study_path), "--out", str(whole)], capture_output=True,
+                       text=True, timeout=600)
+    assert r.returncode == 0, r.stderr
+    # the same study, interrupted as soon as its first chunk has saved a generation
+    p = subprocess.Popen([*ANIMATA, "study", "run", str(study_path), "--out", str(cut)], stdout=subprocess.PIPE,
+                         stderr=subprocess.PIPE, text=True, start_new_session=True)
+    first = cut / "seed-3" / "first" / "history.csv"
+    t0 = time.monotonic()
+    while not first.is_file() and time.monotonic() - t0 < 300 and p.poll() is None:
+        time.sleep(0.05)
+    os.killpg(p.pid, signal.SIGINT)  # Ctrl-C at a terminal reaches the whole group
+    _, err = p.communicate(timeout=300)
+    assert p.returncode == 130, err
+    assert "rerun 'animata study run" in err or "interrupted" in err
+    assert not (cut / "seed-4" / runner.FINAL).exists()  # it stopped, it did not run on
+    r = subprocess.run([*ANIMATA, "study", "run", str(study_path), "--out", str(cut)], capture_output=True,
+                       text=True, timeout=600)
+    assert r.returncode == 0, r.stderr
+    assert _numbers(cut, s) == _numbers(whole, s)
+
+    # the report, recomputed here from the run folders
+    docs = tmp_path / "docs"
+    r = subprocess.run([*ANIMATA, "study", "report", str(study_path), "--out", str(whole), "--docs", str(docs),
+                        "--json"], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    rep = json.loads((docs / "tiny.json").read_text())
+    assert (docs / "tiny.md").is_file() and (docs / "tiny-pursuit.png").stat().st_size > 1000
+    finals = {seed: json.loads((whole / f"seed-{seed}" / runner.FINAL).read_text()) for seed in s.seeds}
+    assert rep["seeds"] == 2 and rep["passed"] == sum(f["passes"] for f in finals.values())
+    assert rep["success_rate"] == rep["passed"] / 2
+    for b, bar in zip([b for b in rep["bars"] if b["test"] == "pursuit"], s.tests[0].bars):
+        assert b["passed"] == sum(bar.holds(f["tests"]["pursuit"]["metrics"][bar.metric]) for f in finals.values())
+    he = [f["tests"]["pursuit"]["metrics"]["heading_error_deg"] for f in finals.values()]
+    assert math.isclose(rep["metrics"]["pursuit"]["heading_error_deg"]["median"], float(np.median(he)))
+    for row in rep["per_seed"]:
+        last = runner.stage_dir(whole, row["seed"], s.last_stage)
+        assert row["fitness"] == json.loads((last / "best.json").read_text())["fitness"]
+        cost = json.loads((whole / f"seed-{row['seed']}" / "cost.json").read_text())
+        assert math.isclose(row["wall_s"], sum(c["wall_s"] for c in cost.values()))
+        checks = json.loads((whole / f"seed-{row['seed']}" / runner.CHECKS).read_text())
+        first_pass = next((c for c in checks if c["passes"]), None)
+        if first_pass is None:
+            assert row["time_to_bar_s"] is None
+        else:  # the training's wall time up to the first passing check, earlier stages included
+            want = 0.0
+            for st in s.stages:
+                for ch in cost[st.name]["chunks"]:
+                    if st.name != first_pass["stage"] or ch["to_generation"] <= first_pass["generation"]:
+                        want += ch["wall_s"]
+                if st.name == first_pass["stage"]:
+                    break
+            assert math.isclose(row["time_to_bar_s"], want)
+    # the second stage started from the first's best genome
+    init = json.loads((runner.stage_dir(whole, 3, s.stages[1]) / "init.json").read_text())
+    assert init["genome"] == json.loads((runner.stage_dir(whole, 3, s.stages[0]) / "best.json").read_text())["genome"]
+
+
+def test_median_with_failures_counts_never_as_never():
+    assert report._median_with_failures([10.0, 20.0, None]) == 20.0
+    assert report._median_with_failures([10.0, None, None]) is None
+    assert report._median_with_failures([10.0, 30.0]) == 20.0
+
+
+def test_bar_holds():
+    b = spec.Bar("x", min=1.0, max=2.0)
+    assert b.holds(1.5) and b.holds(1.0) and not b.holds(2.5) and not b.holds(math.nan) and not b.holds(None)

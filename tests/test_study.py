@@ -199,3 +199,109 @@ def test_median_with_failures_counts_never_as_never():
 def test_bar_holds():
     b = spec.Bar("x", min=1.0, max=2.0)
     assert b.holds(1.5) and b.holds(1.0) and not b.holds(2.5) and not b.holds(math.nan) and not b.holds(None)
+
+
+VALIDATED = """
+name = "validated"
+behaviour = "a tiny study whose final genome the validation chooses"
+seeds = [5]
+check_every = 1
+
+[[stages]]
+name = "walk"
+scenario = "ground"
+set = { "ga.population" = 4, "episode.steps" = 30 }
+generations = 3
+
+[[validation]]
+name = "pursuit-validation"
+kind = "bearings"
+control = "optical"
+yaws = [90.0, -135.0]
+seconds = 1.0
+bars = [{ metric = "heading_error_deg", max = 90.0 }, { metric = "progress_bl", min = 0.01 }]
+
+[[tests]]
+name = "pursuit"
+kind = "bearings"
+control = "optical"
+yaws = [60.0, -120.0]
+seconds = 1.0
+bars = [{ metric = "heading_error_deg", max = 170.0 }]
+"""
+
+
+def test_validation_score_counts_bars_then_margins():
+    s = spec.parse(__import__("tomllib").loads(VALIDATED), Path("/tmp/validated.toml"))
+    v = s.validation
+    held, margin = runner.validation_score({"pursuit-validation": {"metrics": {"heading_error_deg": 45.0,
+                                                                              "progress_bl": 0.0}}}, v)
+    # 45 <= 90 holds, by half the threshold; 0 >= 0.01 fails, by one threshold (clipped to -1)
+    assert held == 1 and math.isclose(margin, 0.5 - 1.0)
+    held, margin = runner.validation_score({"pursuit-validation": {"metrics": {"heading_error_deg": float("nan"),
+                                                                              "progress_bl": 0.02}}}, v)
+    assert held == 1 and math.isclose(margin, -1.0 + 1.0)
+
+
+def test_pick_takes_the_most_bars_then_the_margin_then_the_later_check():
+    checks = [{"stage": "walk", "generation": 1, "validation": {}, "validation_score": [1, 0.9]},
+              {"stage": "walk", "generation": 2, "validation": {}, "validation_score": [2, -0.5]},
+              {"stage": "walk", "generation": 3, "validation": {}, "validation_score": [2, -0.5]},
+              {"stage": "walk", "generation": 4, "validation": {}, "validation_score": [1, 2.0]},
+              {"stage": "other", "generation": 5, "validation": {}, "validation_score": [9, 9.0]},
+              {"stage": "walk", "generation": 6}]  # no validation: never a candidate
+    assert runner.pick(checks, "walk")["generation"] == 3
+    assert runner.pick(checks[-1:], "walk") is None
+
+
+@pytest.mark.parametrize("edit, fragment", [
+    (("yaws = [90.0, -135.0]", "yaws = [90.0, 60.0]"), "shares bearing(s) 60 with test pursuit"),
+    (("check_every = 1", "check_every = 0"), "[[validation]] needs check_every > 0"),
+])
+def test_validation_that_is_a_test_case_is_refused(tmp_path, edit, fragment):
+    r = _bad(tmp_path, VALIDATED.replace(*edit))
+    assert r.returncode == 2, r.stderr
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and fragment in lines[0], r.stderr
+
+
+def test_ground_validation_is_neither_trained_on_nor_tested():
+    s = spec.load("ground")
+    trained = {(p.yaw_deg, float(p.lights[0].brightness)) for p in scenario_mod.load("ground").patterns}
+    tested = {(float(y), float(t.params["brightness"])) for t in s.tests for y in t.params["yaws"]}
+    val = {(float(y), float(v.params["brightness"])) for v in s.validation for y in v.params["yaws"]}
+    assert len(s.validation) == 2 and val and not val & (trained | tested)
+
+
+def test_validation_chooses_the_final_genome_among_the_checks(tmp_path):
+    p = tmp_path / "validated.toml"
+    p.write_text(VALIDATED)
+    s = spec.load(str(p))
+    out = tmp_path / "out"
+    r = subprocess.run([*ANIMATA, "study", "run", str(p), "--out", str(out)], capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr
+    seed_dir = out / "seed-5"
+    checks = json.loads((seed_dir / runner.CHECKS).read_text())
+    assert [c["generation"] for c in checks] == [1, 2, 3]
+    for c in checks:  # every check's score is recomputed from its own figures
+        assert tuple(c["validation_score"]) == runner.validation_score(c["validation"], s.validation)
+    best = max(checks, key=lambda c: (tuple(c["validation_score"]), c["generation"]))
+    final = json.loads((seed_dir / runner.FINAL).read_text())
+    assert final["selected_at"] == best["generation"] and final["genome"] == "selected"
+    last = runner.stage_dir(out, 5, s.last_stage)
+    kept = json.loads((seed_dir / runner.PICKS / f"walk-{best['generation']}.json").read_text())
+    assert json.loads((last / "selected.json").read_text())["genome"] == kept["genome"]
+    # the final test figures are the chosen genome's, replayed again here
+    again = measure.measure(s.tests[0], last, "selected")
+    assert again["metrics"] == final["tests"]["pursuit"]["metrics"]
+    # rerunning changes nothing
+    before = (seed_dir / runner.FINAL).read_text()
+    r = subprocess.run([*ANIMATA, "study", "run", str(p), "--out", str(out)], capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0 and (seed_dir / runner.FINAL).read_text() == before
+    docs = tmp_path / "docs"
+    r = subprocess.run([*ANIMATA, "study", "report", str(p), "--out", str(out), "--docs", str(docs)],
+                       capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    md = (docs / "validated.md").read_text()
+    assert "Choice of the final genome on validation cases" in md
+    assert f"| 5 | {best['generation']} |" in md

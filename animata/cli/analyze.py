@@ -18,8 +18,9 @@ def add_parser(sub) -> None:
     p.add_argument("--blind-to-others", action="store_true",
                    help="other creatures are not perceived (their negative lights have brightness 0)")
     p.add_argument("--steps", type=int, help="episode length in control steps (default: the run's)")
-    p.add_argument("--genome", choices=["best", "generation0"], default="best",
-                   help="which genome to replay: the run's best, or the best of generation 0 (the baseline)")
+    p.add_argument("--genome", choices=["best", "generation0", "selected"], default="best",
+                   help="which genome to replay: the run's best, the best of generation 0 (the baseline), "
+                        "or the one a study chose on its validation cases (selected.json)")
     p.add_argument("--skip", type=float, default=None, metavar="S",
                    help="seconds of start-up left out of the gait metrics (default 1)")
     p.add_argument("--save", metavar="NPZ", help="also save the replayed trajectory")

@@ -39,6 +39,7 @@ CONFIG = "config.toml"
 HISTORY = "history.csv"
 BEST = "best.json"
 GENERATION0 = "generation0.json"
+SELECTED = "selected.json"  # a study's choice among its checks (animata/study/runner.py)
 CREATURE = "creature.xml"
 SCENARIO = "scenario.toml"
 INIT = "init.json"
@@ -53,7 +54,7 @@ HISTORY_COLUMNS = ["generation", "best", "mean", "std", "best_so_far", "unstable
 # any of these in a directory means it holds a run (started or finished)
 RUN_MARKERS = (CONFIG, HISTORY, CHECKPOINT, BEST)
 # what a forced new run removes: the previous run's own files, nothing else
-_RUN_FILES = RUN_MARKERS + (CHECKPOINT_NPZ, NEXT_NPZ, CREATURE, SCENARIO, GENERATION0, INIT)
+_RUN_FILES = RUN_MARKERS + (CHECKPOINT_NPZ, NEXT_NPZ, CREATURE, SCENARIO, GENERATION0, INIT, SELECTED)
 
 
 def extra_scenario_name(k: int) -> str:
@@ -122,11 +123,12 @@ class RunDir:
         return cfg, best
 
     def genome_record(self, which: str) -> dict:
-        """best.json (which="best") or generation0.json (which="generation0"), as data."""
-        names = {"best": BEST, "generation0": GENERATION0}
+        """best.json (which="best"), generation0.json (which="generation0") or selected.json (which="selected":
+        the genome a study chose on its validation cases), as data."""
+        names = {"best": BEST, "generation0": GENERATION0, "selected": SELECTED}
         f = self.path / names.get(which, f"{which}.json")
         if which not in names or not f.is_file():
-            raise UserError(f"{self.path}: no genome '{which}' (choose best or generation0; {f.name} missing)")
+            raise UserError(f"{self.path}: no genome '{which}' (choose best, generation0 or selected; {f.name} missing)")
         return json.loads(f.read_text())
 
     def scenario(self, cfg: Config) -> scenario_mod.Scenario:

@@ -110,6 +110,13 @@ def collect(study, out: Path) -> dict:
         else:
             row.update({"time_to_bar_s": None, "cpu_to_bar_s": None, "evaluations_to_bar": None, "bar_at": None})
         row["checks"] = [{"stage": c["stage"], "generation": c["generation"], "passes": c["passes"]} for c in checks]
+        # the validation chose the genome: its cost is the training's
+        row["validation_wall_s"] = sum(c.get("validation_wall_s", 0.0) for c in checks)
+        row["validation_cpu_s"] = sum(c.get("validation_cpu_s", 0.0) for c in checks)
+        row["selected_at"] = (final or {}).get("selected_at")
+        row["validation_score"] = (final or {}).get("validation_score")
+        row["validation_by_check"] = [{"generation": c["generation"], "score": c["validation_score"]}
+                                      for c in checks if "validation_score" in c]
         if final is not None:
             row["tests"] = {k: {"metrics": v["metrics"], "bars": v["bars"], "passes": v["passes"]}
                             for k, v in final["tests"].items()}
@@ -139,6 +146,10 @@ def collect(study, out: Path) -> dict:
             "tests": [{"name": t.name, "kind": t.kind, "control": t.control,
                        "params": {k: (Path(v).name if k == "scenario" else v) for k, v in t.params.items()},
                        "bars": [b.text() for b in t.bars]} for t in study.tests],
+            "validation": [{"name": t.name, "kind": t.kind,
+                            "params": {k: (Path(v).name if k == "scenario" else v) for k, v in t.params.items()},
+                            "bars": [b.text() for b in t.bars]} for t in study.validation],
+            "validation_wall_s": sum(r["validation_wall_s"] for r in seeds),
             "seeds": len(study.seeds), "finished": len(finished), "passed": passing,
             "success_rate": passing / len(study.seeds) if study.seeds else 0.0,
             "time_to_bar_s": _median_with_failures([r["time_to_bar_s"] for r in seeds]),
@@ -176,6 +187,21 @@ def markdown(rep: dict, figures: list[str]) -> str:
     out += ["", "| bar | seeds | passed |", "|---|---|---|"]
     for b in rep["bars"]:
         out.append(f"| {b['test']}: {b['bar']} | {b['seeds']} | {b['passed']} |")
+    if rep.get("validation"):
+        out += ["", "## Choice of the final genome on validation cases", "",
+                "At every check of the last stage the best genome is also measured on these cases, which no test "
+                "uses; the final genome is the check's that holds the most validation bars (ties: the larger "
+                "summed margin, then the later check). Its cost counts as training.", ""]
+        for v in rep["validation"]:
+            params = ", ".join(f"{k} = {x}" for k, x in v["params"].items())
+            out.append(f"- **{v['name']}** ({v['kind']}; {params}). Bars: {'; '.join(v['bars'])}.")
+        out += ["", "| seed | chosen at generation | validation bars held, margin | score at each check | validation wall s |",
+                "|---|---|---|---|---|"]
+        for r in rep["per_seed"]:
+            sc = r.get("validation_score")
+            per = ", ".join(f"{c['generation']}: {c['score'][0]}" for c in r.get("validation_by_check", []))
+            out.append(f"| {r['seed']} | {_fmt(r.get('selected_at'))} | "
+                       f"{f'{sc[0]}, {sc[1]:.2f}' if sc else '-'} | {per or '-'} | {_fmt(r.get('validation_wall_s'), '.0f')} |")
     out += ["", "## Per seed", ""]
     for t in rep["tests"]:
         ms = sorted(rep["metrics"].get(t["name"], {}))

@@ -7,6 +7,8 @@ Layout of the study folder (default runs/studies/NAME):
     seed-S/checks.json every check: stage, generation, the training's wall and CPU seconds and
                        evaluations so far (all stages), the check's own cost, each test's figures
     seed-S/final.json  the last stage's best measured on every test, with the paths for the figure
+    seed-S/picks/      with [[validation]]: the best genome of each check of the last stage, the one
+                       the validation chose copied to the last stage's selected.json and tested
 
 The search runs in its own process (`animata evolve`), chunk by chunk: to generation k, 2k, ...
 (`--resume --generations`), which continues bit for bit as one run would; between chunks this
@@ -18,6 +20,7 @@ from __future__ import annotations
 
 import csv
 import json
+import math
 import os
 import signal
 import subprocess
@@ -30,6 +33,35 @@ from animata.storage import atomic_write_text
 
 CHECKS = "checks.json"
 FINAL = "final.json"
+PICKS = "picks"
+
+
+def validation_score(results: dict, tests) -> tuple[int, float]:
+    """(validation bars held, summed margin): a bar's margin is how far past its threshold the value is,
+    in units of the threshold (clipped to [-1, 1]), so that ties between checks that hold as many bars
+    go to the one that holds them by more."""
+    held, margin = 0, 0.0
+    for t in tests:
+        metrics = results[t.name]["metrics"]
+        for b in t.bars:
+            x = metrics.get(b.metric)
+            held += b.holds(x)
+            if x is None or not isinstance(x, (int, float)) or math.isnan(x):
+                margin -= 1.0
+                continue
+            lim = b.max if b.max is not None else b.min
+            m = (lim - x) if b.max is not None else (x - lim)
+            margin += max(-1.0, min(1.0, m / max(abs(lim), 1e-9)))
+    return held, margin
+
+
+def pick(checks: list[dict], stage_name: str) -> dict | None:
+    """The check of the stage whose validation score is highest (a later check wins a tie): the final
+    genome. None when no check of the stage has a validation."""
+    cands = [c for c in checks if c["stage"] == stage_name and "validation" in c]
+    if not cands:
+        return None
+    return max(cands, key=lambda c: (tuple(c["validation_score"]), c["generation"]))
 
 
 def stage_dir(out: Path, seed: int, stage) -> Path:
@@ -192,18 +224,42 @@ def run_seed(study, seed: int, out: Path, log=print, engine: str | None = None, 
                        "check_wall_s": round(time.perf_counter() - t0, 3), "check_cpu_s": round(time.process_time() - c0, 3),
                        "tests": {k: {"metrics": v["metrics"], "passes": v["passes"]} for k, v in res.items()},
                        "passes": all(v["passes"] for v in res.values())}
+                if study.validation and stage is study.last_stage:
+                    # the genome this check saw, kept: the validation may choose it in the end
+                    (seed_dir / PICKS).mkdir(exist_ok=True)
+                    atomic_write_text(seed_dir / PICKS / f"{stage.name}-{target}.json", (run_dir / "best.json").read_text())
+                    t1, c1 = time.perf_counter(), time.process_time()
+                    val = {v.name: measure(v, run_dir) for v in study.validation}
+                    rec["validation"] = {k: {"metrics": v["metrics"], "bars": v["bars"], "passes": v["passes"]}
+                                         for k, v in val.items()}
+                    rec["validation_score"] = list(validation_score(val, study.validation))
+                    # it feeds the choice of genome: training cost, not the checks'
+                    rec["validation_wall_s"] = round(time.perf_counter() - t1, 3)
+                    rec["validation_cpu_s"] = round(time.process_time() - c1, 3)
                 checks.append(rec)
                 done_at.add((stage.name, target))
                 atomic_write_text(seed_dir / CHECKS, json.dumps(checks, indent=1))
     final = _read_json(seed_dir / FINAL, None)
     last = stage_dir(out, seed, study.last_stage)
     best_gen = _read_json(last / "best.json", {}).get("generation")
-    if final is None or final.get("best_generation") != best_gen or final.get("generations") != len(_history(last)):
+    chosen = pick(checks, study.last_stage.name) if study.validation else None
+    chosen_at = chosen["generation"] if chosen else None
+    if final is None or final.get("best_generation") != best_gen or final.get("generations") != len(_history(last)) \
+            or final.get("selected_at") != chosen_at:
+        genome = "best"
+        if chosen is not None:
+            text = (seed_dir / PICKS / f"{study.last_stage.name}-{chosen_at}.json").read_text()
+            atomic_write_text(last / "selected.json", text)
+            genome = "selected"
         t0 = time.perf_counter()
-        res = {t.name: measure(t, last) for t in study.tests}
+        res = {t.name: measure(t, last, genome) for t in study.tests}
         final = {"seed": seed, "best_generation": best_gen, "generations": len(_history(last)),
                  "measure_wall_s": round(time.perf_counter() - t0, 3), "tests": res,
-                 "passes": all(v["passes"] for v in res.values())}
+                 "passes": all(v["passes"] for v in res.values()), "genome": genome, "selected_at": chosen_at}
+        if chosen is not None:
+            final["selected_generation"] = json.loads(text).get("generation")
+            final["validation"] = chosen["validation"]
+            final["validation_score"] = chosen["validation_score"]
         atomic_write_text(seed_dir / FINAL, json.dumps(final))
     return final
 

@@ -14,6 +14,10 @@ against controls (the same genomes with the needed sense zeroed), judged by bars
     generations = 30                # optional: overrides the recipe's
     init_from = ""                  # optional: "stage:NAME" (this seed's earlier stage) or "zoo:NAME"
 
+    [[validation]]                  # optional, same tables as [[tests]], cases no test uses: measured at
+    ...                             # every check; the final genome is the check's best that holds most
+                                    # validation bars (runner.pick), not the last generation's best
+
     [[tests]]                       # every test's bars must hold for a seed to pass
     name = "pursuit"
     kind = "bearings"               # bearings | by_sight | analyze (animata/study/measure.py)
@@ -86,6 +90,7 @@ class Study:
     path: Path
     notes: str = ""
     arm_of: str = ""  # another study this one is an arm of (the same tests, one search lever changed)
+    validation: tuple = ()  # [[validation]]: chooses the final genome among the checks (never a test case)
 
     @property
     def last_stage(self) -> Stage:
@@ -139,7 +144,7 @@ def _bars(raw, where: str) -> tuple:
 
 def parse(data: dict, path: Path) -> Study:
     where = str(path)
-    known = {"name", "behaviour", "seeds", "stages", "tests", "check_every", "notes", "arm_of"}
+    known = {"name", "behaviour", "seeds", "stages", "tests", "validation", "check_every", "notes", "arm_of"}
     unknown = set(data) - known
     _need(not unknown, where, f"unknown key(s) {', '.join(sorted(unknown))} (known: {', '.join(sorted(known))})")
     name = _name(data, where)
@@ -181,11 +186,22 @@ def parse(data: dict, path: Path) -> Study:
         from animata.config import PRESETS
         _need(preset == "" or preset in PRESETS, w, f"unknown preset {preset!r} (known: {', '.join(PRESETS)})")
         stages.append(Stage(sname, resolve_scenario(_str(s, "scenario", w), base), preset, sets, gens, init))
-    raw_tests = data.get("tests")
-    _need(isinstance(raw_tests, list) and raw_tests, where, "needs at least one [[tests]] table")
+    tests = _tests(data.get("tests"), where, base, "tests")
+    validation = _tests(data.get("validation", []), where, base, "validation") if "validation" in data else ()
+    if validation:
+        _need(every > 0, where, "[[validation]] needs check_every > 0: the final genome is chosen among the checks")
+        _disjoint(validation, tests, where)
+    return Study(name, _str(data, "behaviour", where), tuple(seeds), tuple(stages), tuple(tests), every, path,
+                 _str(data, "notes", where, ""), _str(data, "arm_of", where, ""), tuple(validation))
+
+
+def _tests(raw_tests, where: str, base: Path, label: str) -> tuple:
+    """[[tests]] or [[validation]]: the same tables (kind, control, the kind's keys, bars)."""
+    table = label if label == "validation" else "tests"
+    _need(isinstance(raw_tests, list) and raw_tests, where, f"needs at least one [[{table}]] table")
     tests: list[Test] = []
     for i, t in enumerate(raw_tests):
-        w = f"{where} test {i + 1}"
+        w = f"{where} {'validation' if label == 'validation' else 'test'} {i + 1}"
         _need(isinstance(t, dict), w, "must be a table")
         tname = _name(t, w)
         kind = _str(t, "kind", w)
@@ -202,9 +218,23 @@ def parse(data: dict, path: Path) -> Study:
             _need(b.metric in measure.METRICS[kind], w,
                   f"bar metric {b.metric!r} is not measured by kind {kind!r} (it measures: {', '.join(measure.METRICS[kind])})")
         tests.append(Test(tname, kind, control, bars, params))
-    _need(len({t.name for t in tests}) == len(tests), where, "two tests share a name")
-    return Study(name, _str(data, "behaviour", where), tuple(seeds), tuple(stages), tuple(tests), every, path,
-                 _str(data, "notes", where, ""), _str(data, "arm_of", where, ""))
+    _need(len({t.name for t in tests}) == len(tests), where, f"two [[{table}]] tables share a name")
+    return tuple(tests)
+
+
+def _disjoint(validation, tests, where: str) -> None:
+    """A validation case is never a test case: it chooses the genome, so a shared case would test on
+    what chose it."""
+    for v in validation:
+        for t in tests:
+            if v.kind == "bearings" and t.kind == "bearings":
+                same = float(v.params.get("brightness", 1.0)) == float(t.params.get("brightness", 1.0))
+                shared = {float(y) for y in v.params["yaws"]} & {float(y) for y in t.params["yaws"]}
+                _need(not (same and shared), where, f"validation {v.name} shares bearing(s) "
+                      f"{', '.join(f'{y:g}' for y in sorted(shared))} with test {t.name}: a validation case must not be a test case")
+            elif "scenario" in v.params and "scenario" in t.params:
+                _need(Path(v.params["scenario"]).resolve() != Path(t.params["scenario"]).resolve(), where,
+                      f"validation {v.name} replays test {t.name}'s scenario: a validation case must not be a test case")
 
 
 def load(name_or_path: str) -> Study:

@@ -15,8 +15,8 @@ LOCK_VENV ?= /tmp/animata-lock-venv
 LOWEST_VENV ?= /tmp/animata-lowest-venv
 # what `make lowest` runs on the lower bounds: physics, CPG, fitness, CMA-ES, glTF, plots, the video,
 # and one whole `animata evolve` with every product
-LOWEST_TESTS := tests/test_cpg.py tests/test_creature.py tests/test_fitness.py tests/test_cmaes.py \
-  tests/test_render_gltf.py tests/test_render_plots.py tests/test_render_video.py tests/test_cli_evolve.py
+LOWEST_TESTS := tests/control/test_cpg.py tests/creature/test_creature.py tests/fitness/test_fitness.py \
+  tests/evolve/test_cmaes.py tests/render/test_render_gltf.py tests/render/test_render_plots.py tests/render/test_render_video.py tests/cli/test_cli_evolve.py
 
 .PHONY: setup system viewer demo test check bench bench-gpu gpu-check lock lowest wheel clean
 
@@ -69,7 +69,7 @@ bench-gpu: setup
 
 # On a machine with an NVIDIA GPU, in 8 minutes or less on one H100: the Warp bench scaled to 1,000 and
 # 5,000 individuals, the agreement with the C engine on every built-in scenario, one study's time to bar
-# (scripts/gpu_check.py; tests/test_gpu_check.py runs the same script on Warp's CPU device, tiny).
+# (scripts/gpu_check.py; tests/evaluate/test_gpu_check.py runs the same script on Warp's CPU device, tiny).
 gpu-check: setup
 	$(PY) scripts/gpu_check.py --device cuda:0 --out runs/gpu-check
 

@@ -222,7 +222,7 @@ def _merge(*parts: dict) -> dict:
 
 
 # A preset is a controller and a budget, never a fitness: it holds no [fitness] key, so a
-# scenario's fitness terms stay whatever the preset (tests/test_scenarios.py).
+# scenario's fitness terms stay whatever the preset (tests/world/test_scenarios.py).
 # The paper's budget, Tables 4-5 (the number of generations is our choice: the paper gives none).
 PAPER_BUDGET = {"run": {"generations": 100}, "ga": {"population": 200}, "episode": {"steps": 3000}}
 

@@ -2,7 +2,7 @@
 
     python -m animata.config_docs > docs/config.md
 
-tests/test_config_docs.py fails when the page in docs/ is not what this prints.
+tests/core/test_config_docs.py fails when the page in docs/ is not what this prints.
 """
 from __future__ import annotations
 
@@ -14,7 +14,7 @@ _INTRO = """\
 # Config keys
 
 <!-- Made by `python -m animata.config_docs > docs/config.md` from the declarations in
-animata/config.py; do not edit by hand (tests/test_config_docs.py checks it is up to date). -->
+animata/config.py; do not edit by hand (tests/core/test_config_docs.py checks it is up to date). -->
 
 A run's config has the sections below; every run directory holds its resolved config as
 `config.toml`, and `animata evolve --config FILE` reads the same format. Each key is declared once

@@ -9,7 +9,7 @@
 Every figure comes from the project's own commands (`animata bench --engine warp --json`,
 `animata study run/report`), run as subprocesses; the script prints one JSON summary at the end and
 writes it to DIR/gpu-check.json. --tiny shrinks every size so that the same script runs on Warp's
-CPU device in a test (tests/test_gpu_check.py).
+CPU device in a test (tests/evaluate/test_gpu_check.py).
 """
 from __future__ import annotations
 

@@ -25,7 +25,7 @@ def sigmoid(u: np.ndarray, temperature: float) -> np.ndarray:
 def layer(weights: np.ndarray, inputs: np.ndarray, temperature: float) -> np.ndarray:
     """Eq. (4)-(5) for one layer. weights (rows, n_out, n_in + 1) with the bias last; inputs (rows, n_in)."""
     # Stacked matrix-vector products: each row's sum runs the same way whatever the number of
-    # rows (tests/test_invariance.py checks this bit for bit).
+    # rows (tests/evaluate/test_invariance.py checks this bit for bit).
     u = np.matmul(weights[:, :, :-1], inputs[:, :, None])[:, :, 0] + weights[:, :, -1]
     return sigmoid(u, temperature)
 

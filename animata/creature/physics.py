@@ -1,7 +1,7 @@
 """Physics constants of the creature room, and the small scenes that measured them.
 
 Numbers here were measured, not guessed; the tables are in docs/creature.md
-(section "Physics stability") and the tests in tests/test_physics_stability.py re-measure them.
+(section "Physics stability") and the tests in tests/world/test_physics_stability.py re-measure them.
 """
 
 from __future__ import annotations
@@ -15,7 +15,7 @@ import numpy as np
 CONTROL_DT = 1.0 / 60.0  # s, one control period (the controller runs at 60 Hz)
 
 # Integrator and physics substeps per control period (timestep = CONTROL_DT / DEFAULT_SUBSTEPS).
-# Measured (docs/creature.md, "Physics stability"; tests/test_physics_stability.py): the
+# Measured (docs/creature.md, "Physics stability"; tests/world/test_physics_stability.py): the
 # salamander on a plane in air under random +-1 square-wave torques switching every 0.25 s
 # for 20 s. Rule: the cheapest setting with zero MuJoCo warnings on 3 seeds at the nominal
 # torques AND on 4 seeds at doubled torques (margin for saturated evolved controllers).

@@ -6,7 +6,7 @@ text; no user file and no pickled object of the user's crosses the wire. The act
 Simulator (one mujoco.batch of its slice x patterns) alive across generations. Results are
 gathered in slice order. Every controller row is computed on its own, so a simulation's result
 does not depend on which slice or machine ran it: same seed -> the same history as the local
-engine, bit for bit (tests/test_ray_engine.py). A worker that dies mid-generation costs a retry
+engine, bit for bit (tests/evaluate/test_ray_engine.py). A worker that dies mid-generation costs a retry
 of its slice on a fresh actor, not the run.
 
 Cluster: `address` (the command line's `--address ADDR`) connects to a running cluster; without

@@ -22,7 +22,7 @@ def memory_estimate(cfg: Config, world: World) -> dict[str, int]:
     - per controller row (simulation x creature): its copy of the ANN weights, the ANN and CPG
       activations and the sensor arrays, with numpy temporaries (factor 4);
     - per individual: the optimizer's population, parents, children and the run loop's copy.
-    Checked against the peak RSS of real evaluations in tests/test_checkpoint.py.
+    Checked against the peak RSS of real evaluations in tests/run/test_checkpoint.py.
     """
     import mujoco
     m = world.model

@@ -5,7 +5,7 @@
 entry is chosen by rule (`animata zoo add`): among the study's seeds that meet every bar, the one
 with the median held-out figure of the study's first bar. Its provenance records the study, stage,
 seed, commit, fitness and held-out figures; tests replay every entry on its study's held-out tests,
-seeing and with the sense zeroed, and assert the bars (tests/test_zoo.py).
+seeing and with the sense zeroed, and assert the bars (tests/zoo/test_zoo.py).
 """
 from __future__ import annotations
 
@@ -102,6 +102,11 @@ def add(name: str, study, out: Path, report: dict, seed: int | None = None, forc
     row = next(r for r in report["per_seed"] if r["seed"] == seed)
     src = stage_dir(out, seed, study.last_stage)
     cfg, best = RunDir(src).load()
+    from animata.study.runner import FINAL
+    final = json.loads((out / f"seed-{seed}" / FINAL).read_text())
+    chosen = final.get("genome", "best")  # "selected": the genome the study's validation chose, which it tested
+    if chosen != "best":
+        best = RunDir(src).genome_record(chosen)
     dest = ZOO_DIR / name
     if dest.exists() and not force:
         raise UserError(f"zoo entry {name} exists (use --force to replace it)")
@@ -111,6 +116,8 @@ def add(name: str, study, out: Path, report: dict, seed: int | None = None, forc
     for f in ENTRY_FILES:
         if (src / f).is_file():
             shutil.copyfile(src / f, tmp / f)
+    if chosen != "best":  # the entry's best.json is the genome the held-out figures are of
+        shutil.copyfile(src / f"{chosen}.json", tmp / "best.json")
     prov = {"name": name, "study": study.name, "behaviour": study.behaviour, "stage": study.last_stage.name,
             "seed": seed, "commit": report["commit"], "fitness": best["fitness"], "generation": best["generation"],
             "scenario": cfg.run.scenario if not cfg.run.scenario.endswith(".toml") else Path(cfg.run.scenario).name,
@@ -118,7 +125,8 @@ def add(name: str, study, out: Path, report: dict, seed: int | None = None, forc
             "held_out": {t: v["metrics"] for t, v in row["tests"].items() if t in (tests or known)},
             "bars": {t: v["bars"] for t, v in row["tests"].items() if t in (tests or known)},
             "study_seeds_passing": f"{sum(_passes(r, tests) for r in report['per_seed'])} of {report['seeds']}",
-            "config": "config.toml"}
+            "config": "config.toml", "genome": "the last stage's best" if chosen == "best" else
+            f"chosen on the study's validation cases at generation {final.get('selected_at')}"}
     (tmp / PROVENANCE).write_text(json.dumps(prov, indent=1))
     if dest.exists():
         shutil.rmtree(dest)

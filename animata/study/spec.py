@@ -18,6 +18,9 @@ against controls (the same genomes with the needed sense zeroed), judged by bars
     ...                             # every check; the final genome is the check's best that holds most
                                     # validation bars (runner.pick), not the last generation's best
 
+    arm_of = "ground"               # optional: an arm of that study; without [[tests]] of its own it
+                                    # takes that study's tests and validation
+
     [[tests]]                       # every test's bars must hold for a seed to pass
     name = "pursuit"
     kind = "bearings"               # bearings | by_sight | analyze (animata/study/measure.py)
@@ -186,13 +189,23 @@ def parse(data: dict, path: Path) -> Study:
         from animata.config import PRESETS
         _need(preset == "" or preset in PRESETS, w, f"unknown preset {preset!r} (known: {', '.join(PRESETS)})")
         stages.append(Stage(sname, resolve_scenario(_str(s, "scenario", w), base), preset, sets, gens, init))
-    tests = _tests(data.get("tests"), where, base, "tests")
-    validation = _tests(data.get("validation", []), where, base, "validation") if "validation" in data else ()
+    arm_of = _str(data, "arm_of", where, "")
+    if arm_of and "tests" not in data:
+        # an arm without tests of its own is judged exactly as the study it is an arm of: its tests, its
+        # validation (so that a comparison changes one search lever and nothing else)
+        _need("validation" not in data, where, "an arm without [[tests]] takes its validation from "
+              f"{arm_of!r} too: give both or neither")
+        _need(arm_of != name, where, "'arm_of' names the study itself")
+        parent = load(arm_of)
+        tests, validation = parent.tests, parent.validation
+    else:
+        tests = _tests(data.get("tests"), where, base, "tests")
+        validation = _tests(data.get("validation", []), where, base, "validation") if "validation" in data else ()
     if validation:
         _need(every > 0, where, "[[validation]] needs check_every > 0: the final genome is chosen among the checks")
         _disjoint(validation, tests, where)
     return Study(name, _str(data, "behaviour", where), tuple(seeds), tuple(stages), tuple(tests), every, path,
-                 _str(data, "notes", where, ""), _str(data, "arm_of", where, ""), tuple(validation))
+                 _str(data, "notes", where, ""), arm_of, tuple(validation))
 
 
 def _tests(raw_tests, where: str, base: Path, label: str) -> tuple:

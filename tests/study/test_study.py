@@ -305,3 +305,19 @@ def test_validation_chooses_the_final_genome_among_the_checks(tmp_path):
     md = (docs / "validated.md").read_text()
     assert "Choice of the final genome on validation cases" in md
     assert f"| 5 | {best['generation']} |" in md
+
+
+@pytest.mark.parametrize("arm", [n for n in spec.names() if spec.load(n).arm_of])
+def test_an_arm_is_judged_exactly_as_its_study(arm):
+    a = spec.load(arm)
+    parent = spec.load(a.arm_of)
+    assert a.tests == parent.tests and a.validation == parent.validation
+    assert a.seeds == parent.seeds and a.check_every == parent.check_every
+
+
+def test_an_arm_with_validation_but_no_tests_is_refused(tmp_path):
+    arm = ('name = "arm"\nbehaviour = "x"\nseeds = [1]\narm_of = "ground"\ncheck_every = 5\n'
+           '[[stages]]\nname = "walk"\nscenario = "ground"\n')
+    val = VALIDATED[VALIDATED.index("[[validation]]"):VALIDATED.index("[[tests]]")]
+    r = _bad(tmp_path, arm + val)
+    assert r.returncode == 2 and "takes its validation from 'ground' too" in r.stderr, r.stderr

@@ -36,7 +36,7 @@ HELD_OUT_S = 20.0
 
 class _Probe(Simulator):
     """A Simulator that records the root pose, ANN outputs and torques of every simulation, and
-    blinds (S_L = 0) the simulations from `blind_from` on (None: none)."""
+    blinds (S_L = 0, and S_L- = 0) the simulations from `blind_from` on (None: none)."""
 
     def __init__(self, world: World, cfg: Config, nsim: int, nthread: int, blind_from: int | None):
         super().__init__(world, cfg, nsim, nthread, overlap=False)  # one part: one record per period
@@ -49,6 +49,8 @@ class _Probe(Simulator):
         if self.blind_from is not None:
             reading = reading.copy()
             reading[self.blind_from:, ..., 0] = 0.0
+            if reading.shape[-1] > 3:  # S_L- (ann.negative_light_input) is sight too
+                reading[self.blind_from:, ..., 3] = 0.0
         self._rec_root.append(self.qpos[:, self._root].copy())
         return reading, pos, axis
 

@@ -133,3 +133,18 @@ def test_random_genomes_see_the_light_ten_times_more_than_the_literal_controller
     assert dh_new >= 5.0 and dh_new >= 10 * dh_old, f"seeing - blind heading {dh_new:.1f} deg against {dh_old:.1f}"
     ratio = out["new"]["ann_output_change_median"] / out["literal"]["ann_output_change_median"]
     assert ratio >= 5.0, f"ANN output change between bearings only {ratio:.1f}x the literal controller's"
+
+
+def test_the_blind_probe_zeroes_both_optical_channels():
+    """With ann.negative_light_input each eye has a second channel, S_L- of the negative lights: the
+    blind view of the bearings probe (the studies' control) zeroes it too, so a blind creature cannot
+    tell a destination from an obstacle; seeing, it can."""
+    cfg = config.build("quick", overrides={"run": {"scenario": "ground", "workers": 1},
+                                           "ann": {"negative_light_input": True}})
+    world = load_world(cfg)
+    g = np.random.default_rng(11).uniform(-1, 1, (1, layout_for(world, cfg).n_genes))
+    runs = {b: simulate(world, cfg, g, [30.0], 120, blind=True, nthread=1, brightness=b) for b in (1.0, -1.0)}
+    seeing = [r["root"][0] for r in runs.values()]
+    blind = [r["root"][1] for r in runs.values()]
+    assert np.array_equal(blind[0], blind[1])
+    assert not np.array_equal(seeing[0], seeing[1])

@@ -135,6 +135,10 @@ class FitnessSection:
                                 "closed; 0 = eq. (13)", paper=0.0, legacy=0.0, range="[0, 100]")
     arrival_measure: str = key("end", 'when a is measured: when time is up ("end") or its mean over the episode '
                                '("mean")', paper="end", legacy="end", choices=("end", "mean"))
+    facing: str = key("sensed", 'eq. (12)\'s L as printed, S_L summed ("sensed": 0 for a light behind), or the text\'s '
+                      '"cosine of the angle between the sensor and the light" over the full circle, times Br '
+                      '("cosine": facing away from a negative light earns +1)', paper="sensed", legacy="sensed",
+                      choices=("sensed", "cosine"))
     creatures: str = key("sum", "how a swarm's creatures make one V L per pattern: their sum, or n times the weakest "
                          "one's", paper="sum", legacy="sum", choices=("sum", "weakest"))
     crowding_weight: float = key(0.0, "each V L loses w q of its magnitude, q = the share of the episode a creature "

@@ -21,6 +21,18 @@ def _per_light(site_pos: np.ndarray, site_axis: np.ndarray, lights: np.ndarray) 
     return np.where(cos > 0.0, br * scale * cos, 0.0)
 
 
+def light_cosine(site_pos: np.ndarray, site_axis: np.ndarray, lights: np.ndarray) -> np.ndarray:
+    """Br cos(theta_L) (times the falloff) summed over the lights and clipped to [-1, 1], over the
+    full circle: eq. (1) without its cut at 90 deg, so a light behind reads -Br cos of its angle
+    from behind. Not a sensor: the fitness.facing = "cosine" reading of eq. (12)'s L. Returns (...)."""
+    d = lights[..., :3] - site_pos[..., None, :]
+    r = np.sqrt(np.einsum("...k,...k->...", d, d))
+    cos = np.einsum("...k,...k->...", d, site_axis[..., None, :]) / np.maximum(r, 1e-9)
+    r0 = lights[..., 4]
+    scale = np.where(r0 > 0, np.minimum(1.0, (r0 / np.maximum(r, 1e-9)) ** 2), 1.0)
+    return np.clip((lights[..., 3] * scale * cos).sum(axis=-1), -1.0, 1.0)
+
+
 def light_strength(site_pos: np.ndarray, site_axis: np.ndarray, lights: np.ndarray) -> np.ndarray:
     """Eq. (1): S_L = Br cos(theta_L) for |theta_L| < 90 deg, else 0; summed over lights, clipped.
 

@@ -20,6 +20,7 @@ from typing import Callable, NamedTuple
 import numpy as np
 
 from animata.fitness import equations as eq
+from animata.sensors import light_cosine
 
 
 @dataclass
@@ -107,12 +108,22 @@ class Propulsion:
 
 
 class Facing:
-    """Eq. (12): L = S_L summed over periods and sensors (the light term)."""
+    """Eq. (12): L = S_L summed over periods and sensors (the light term). cosine (fitness.facing =
+    "cosine"): the cosine of each sensor's angle to the static lights over the full circle, times Br,
+    instead of S_L, which is 0 for a light behind: so that turning away from a negative light earns
+    as much as turning toward a positive one (docs/paper.md, "Flight earns nothing")."""
+
+    def __init__(self, cosine: bool = False):
+        self.cosine = cosine
 
     def reset(self, ep: Episode) -> None:
         self.L = np.zeros((ep.nsim, ep.n_cre))
 
     def accumulate(self, ep: Episode, st: Step) -> None:
+        if self.cosine:
+            lights = ep.lights[st.sims][:, None, None]  # (n, 1, 1, n_lights, 5) against (n, ncre, nsens)
+            self.L[st.sims] += eq.light_term(light_cosine(st.pos0, st.axis0, lights))
+            return
         self.L[st.sims] += eq.light_term(st.reading[..., 0])
 
     def finish(self, ep: Episode, tally: Tally) -> None:
@@ -195,7 +206,7 @@ def build(fit, n_creatures: int, dt: float) -> list:
     finish steps must run. A term that would change nothing (arrival at weight 0, crowding at
     weight 0 or for one creature) is left out, so the defaults compute eq. (11)-(13) only."""
     terms: list = [Propulsion(window_steps(fit.propulsion_window, dt), fit.propulsion_plane == "horizontal",
-                              fit.propulsion_axis == "destination"), Facing()]
+                              fit.propulsion_axis == "destination"), Facing(fit.facing == "cosine")]
     if fit.arrival_weight > 0:
         terms.append(Arrival(fit.arrival_weight, fit.arrival_measure == "mean"))
     if fit.crowding_weight > 0 and n_creatures > 1:

@@ -92,6 +92,42 @@ def test_facing_sums_the_light_over_periods_and_sensors():
     assert tally.L[0, 0, 0] == 1.5
 
 
+@pytest.mark.parametrize("axis, br, want", [
+    ((1, 0, 0), -1.0, -1.0),   # facing a negative light: as eq. (12) has it
+    ((-1, 0, 0), -1.0, 1.0),   # facing straight away from it: +1 (eq. (12)'s S_L gives 0)
+    ((0, 1, 0), -1.0, 0.0),    # side on
+    ((-1, 0, 0), 1.0, -1.0),   # turned away from a destination costs as much
+    ((0.6, 0.8, 0), 1.0, 0.6),  # 53 deg off a destination: its cosine
+])
+def test_cosine_facing_is_the_cosine_over_the_full_circle_times_br(axis, br, want):
+    lights = np.array([[[10.0, 0.0, 0.0, br, 0.0]]])  # 10 m along +x from the sensor at the origin
+    p = np.zeros((1, 1, 1, 3))
+    a = np.asarray(axis, float).reshape(1, 1, 1, 3)
+    reading = np.array([0.0, 1.0, 0.0]).reshape(1, 1, 1, 3)  # what the sensor read is not used
+    tally = run([T.Facing(cosine=True)], episode(lights=lights), [(p, a, p, reading)])
+    assert tally.L[0, 0, 0] == pytest.approx(want, abs=1e-12)
+
+
+def test_cosine_facing_pays_flight_and_sensed_facing_does_not():
+    """A real episode of pattern D (a negative light ahead): the same genomes' L under the two
+    readings. The full-circle cosine is never below eq. (12)'s S_L for a negative light (behind, S_L
+    is 0 and the cosine positive) and never above it for a positive one (pattern C)."""
+    from animata.control.controller import layout_for
+    from animata.evaluate.episode import Simulator
+    from animata.world.load import load_world
+    got = {}
+    for facing in ("sensed", "cosine"):
+        cfg = config.build("quick", overrides={"run": {"scenario": "ground", "workers": 1},
+                                               "fitness": {"facing": facing}})
+        w = load_world(cfg)
+        g = np.random.default_rng(5).uniform(-1, 1, (6, layout_for(w, cfg).n_genes))
+        got[facing] = Simulator(w, cfg, len(g) * 2, nthread=1).run(g, [2, 3], 240)  # C, D
+    s, c = got["sensed"], got["cosine"]
+    assert np.array_equal(s.V, c.V)  # the same motion: only L differs
+    assert (c.L[:, 1] >= s.L[:, 1] - 1e-9).all() and (c.L[:, 0] <= s.L[:, 0] + 1e-9).all()
+    assert (c.L[:, 1] > s.L[:, 1] + 1e-6).any()  # some of them turn far enough for it to differ
+
+
 def test_arrival_half_way_scales_by_one_plus_half_the_weight():
     """The creature's centre of mass from 2 m to 1 m of the destination: a = 0.5 when time is up;
     after periods at 1.5 m and 1 m, the mean of a is (0.25 + 0.5) / 2."""

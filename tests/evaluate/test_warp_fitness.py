@@ -136,6 +136,23 @@ def test_light_term_by_hand(wp):
     assert L.tolist() == [1.0] and scale is None
 
 
+def test_cosine_facing_by_hand(wp):
+    """One sensor at the origin, a negative light 10 m along +x: facing it -1, facing away +1, side
+    on 0 (sensors.light_cosine); the sensor's reading is not used."""
+    from animata.evaluate.warp import terms
+    tab = _tables(wp, n_ind=3)
+    lights = np.tile(np.array([[[10.0, 0.0, 0.0, -1.0, 0.0]]], np.float32), (3, 1, 1))
+    tab = terms.Tables(**{**tab.__dict__, "lights": wp.array(lights), "n_lights": 1})
+    f = _frame(wp, tab)
+    fit = terms.DeviceFitness(terms.FitnessOptions(cosine=True), tab, f)
+    fit.reset()
+    f.axis0.assign(np.array([(1, 0, 0), (-1, 0, 0), (0, 1, 0)], np.float32).reshape(3, 1, 3))
+    f.reading.assign(np.full((3, 1, 4), 0.7, np.float32))
+    fit.accumulate()
+    L = fit.finish()[2]
+    np.testing.assert_allclose(L, [-1.0, 1.0, 0.0], atol=1e-6)
+
+
 def _arrival(wp, mean: bool):
     """Three worlds: the creature's centre of mass from 4 m off the goal to 3 m, then to 1 m;
     one that overshoots to 5 m beyond the start; one without a destination. Weight 2."""
@@ -270,6 +287,14 @@ def test_propulsion_options_match_the_c_engine(wp, episode):
     _close_v(rw, rc)
     if "propulsion_axis" in episode:
         assert (rw.V >= 0).all() and (rc.V == 0).any() == (rw.V == 0).any()
+    np.testing.assert_allclose(rw.fitness, rc.fitness, rtol=V_RTOL, atol=0.01 * np.abs(rc.fitness).max())
+
+
+def test_cosine_facing_matches_the_c_engine(wp):
+    cfg, world = _cfg("ground", fitness={"facing": "cosine"}, episode={"steps": 30})
+    rw, rc, _, _, _ = _both(cfg, world, _genomes(cfg, world, 2, 3), 30)
+    _report("ground facing cosine", rw, rc)
+    _close_v(rw, rc)
     np.testing.assert_allclose(rw.fitness, rc.fitness, rtol=V_RTOL, atol=0.01 * np.abs(rc.fitness).max())
 
 

@@ -158,7 +158,8 @@ class WarpSimulator:
         goal, has = terms.destination_table(self.lights.numpy()[:, :self.n_lights])
         tab = terms.Tables(self.n_individuals, len(self.patterns), w.n_creatures, self.dt, self.sensor_sites,
                            self.wp.array(np.asarray(w.root_body, dtype=np.int32)), self.creature_bodies,
-                           self.wp.array(goal, dtype=self.wp.vec3), self.wp.array(has))
+                           self.wp.array(goal, dtype=self.wp.vec3), self.wp.array(has),
+                           lights=self.lights, n_lights=self.n_lights)
         frame = terms.Frame(d.site_xpos, d.xipos, d.subtree_com, self.pos0, self.axis0, self.reading)
         return terms.DeviceFitness(opt, tab, frame)
 

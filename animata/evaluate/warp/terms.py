@@ -29,6 +29,7 @@ class FitnessOptions:
     crowding_weight: float = 0.0  # each V L costs w q |V L|, q = share of periods crowded; 0 = off
     crowding_distance: float = 0.2  # metres between two creatures' body centres of mass
     swarm: str = "sum"  # "sum" over the creatures, or "weakest": n_creatures times the weakest's
+    cosine: bool = False  # eq. (12)'s L as the full-circle cosine to the static lights times Br (facing)
 
 
 def fitness_options(cfg, world) -> FitnessOptions:
@@ -42,7 +43,7 @@ def fitness_options(cfg, world) -> FitnessOptions:
         arrival_mean=e.arrival_measure == "mean",
         crowding_weight=float(e.crowding_weight) if world.n_creatures > 1 else 0.0,
         crowding_distance=float(e.crowding_distance) * world.creature.length_m,
-        swarm=e.creatures)
+        swarm=e.creatures, cosine=e.facing == "cosine")
 
 
 @dataclass
@@ -68,6 +69,8 @@ class Tables:
     creature_bodies: wp.array  # (ncre, nb) int32
     goal: wp.array  # (nworld,) vec3, each world's destination (animata.evaluate.episode.destinations)
     has_goal: wp.array  # (nworld,) int32, 0 where a world has no destination
+    lights: wp.array | None = None  # (nworld, nl, 5) float32, the static lights (for the cosine facing)
+    n_lights: int = 0
 
     @property
     def nworld(self) -> int:
@@ -187,6 +190,32 @@ def light_accumulate(reading: wp.array3d(dtype=wp.float32), n_sens: int, L: wp.a
     lt = wp.float32(0.0)
     for s in range(n_sens):
         lt += reading[row, s, 0]
+    L[row] = L[row] + wp.float64(lt)
+
+
+@wp.kernel
+def light_cosine_accumulate(pos0: wp.array2d(dtype=wp.vec3), axis0: wp.array2d(dtype=wp.vec3),
+                            lights: wp.array3d(dtype=wp.float32), n_lights: int, n_cre: int, n_sens: int,
+                            L: wp.array(dtype=wp.float64)):
+    """Eq. (12) of one row with facing = "cosine" (sensors.light_cosine): per sensor the lights'
+    Br cos(theta) (times the falloff) over the full circle, clipped to [-1, 1], summed over sensors."""
+    row = wp.tid()
+    w = row // n_cre
+    lt = wp.float32(0.0)
+    for s in range(n_sens):
+        p = pos0[row, s]
+        ax = axis0[row, s]
+        acc = wp.float32(0.0)
+        for j in range(n_lights):
+            d = wp.vec3(lights[w, j, 0], lights[w, j, 1], lights[w, j, 2]) - p
+            r = wp.max(wp.length(d), wp.float32(1e-9))
+            c = wp.dot(d, ax) / r
+            r0 = lights[w, j, 4]
+            scale = wp.float32(1.0)
+            if r0 > wp.float32(0.0):
+                scale = wp.min(wp.float32(1.0), (r0 / r) * (r0 / r))
+            acc += lights[w, j, 3] * scale * c
+        lt += wp.clamp(acc, wp.float32(-1.0), wp.float32(1.0))
     L[row] = L[row] + wp.float64(lt)
 
 
@@ -323,17 +352,24 @@ class Propulsion:
 
 
 class Light:
-    """Eq. (12): L per row."""
+    """Eq. (12): L per row, S_L summed, or (facing = "cosine") the full-circle cosine to the lights."""
 
     def __init__(self, opt: FitnessOptions, tab: Tables):
-        self.tab = tab
+        self.opt, self.tab = opt, tab
         self.L = wp.zeros(tab.rows, dtype=wp.float64)
+        if opt.cosine and tab.lights is None:
+            raise ValueError("the cosine facing needs the worlds' static lights (Tables.lights)")
 
     def reset(self, f: Frame, clock) -> None:
         self.L.zero_()
 
     def accumulate(self, f: Frame, clock) -> None:
-        wp.launch(light_accumulate, dim=self.tab.rows, inputs=[f.reading, self.tab.n_sensors], outputs=[self.L])
+        t = self.tab
+        if self.opt.cosine:
+            wp.launch(light_cosine_accumulate, dim=t.rows,
+                      inputs=[f.pos0, f.axis0, t.lights, t.n_lights, t.n_creatures, t.n_sensors], outputs=[self.L])
+            return
+        wp.launch(light_accumulate, dim=t.rows, inputs=[f.reading, t.n_sensors], outputs=[self.L])
 
     def finish(self, f: Frame, clock) -> None:
         pass

@@ -108,7 +108,7 @@ def test_sigkill_at_random_instants_never_leaves_a_broken_checkpoint(tmp_path):
     rng = np.random.default_rng(0)
     seen = set()
     for _ in range(12):
-        p = subprocess.Popen([sys.executable, "-c", _HAMMER, str(tmp_path), str(ROOT / "tests")],
+        p = subprocess.Popen([sys.executable, "-c", _HAMMER, str(tmp_path), str(Path(__file__).resolve().parent)],
                              stdout=subprocess.PIPE, text=True)
         assert p.stdout.readline().strip() == "ready"
         time.sleep(float(rng.uniform(0.02, 0.25)))

@@ -132,19 +132,25 @@ def _numbers(out: Path, s) -> dict:
 def test_tiny_study_killed_midway_resumes_to_the_same_numbers(tmp_path):
     study_path = _study_file(tmp_path)
     s = spec.load(str(study_path))
-    whole, cut = tmp_path / "whole", tmp_path / "cut"
+    whole = tmp_path / "whole"
     r = subprocess.run([*ANIMATA, "study", "run", str(study_path), "--out", str(whole)], capture_output=True,
                        text=True, timeout=600)
     assert r.returncode == 0, r.stderr
-    # the same study, interrupted as soon as its first chunk has saved a generation
-    p = subprocess.Popen([*ANIMATA, "study", "run", str(study_path), "--out", str(cut)], stdout=subprocess.PIPE,
-                         stderr=subprocess.PIPE, text=True, start_new_session=True)
-    first = cut / "seed-3" / "first" / "history.csv"
-    t0 = time.monotonic()
-    while not first.is_file() and time.monotonic() - t0 < 300 and p.poll() is None:
-        time.sleep(0.05)
-    os.killpg(p.pid, signal.SIGINT)  # Ctrl-C at a terminal reaches the whole group
-    _, err = p.communicate(timeout=300)
+    # the same study, interrupted as soon as its first chunk has saved a generation. On a loaded
+    # machine this test's process may be kept off the CPU until the whole tiny study has finished:
+    # then nothing was interrupted, and it tries again in a fresh folder (at most three times)
+    for attempt in range(3):
+        cut = tmp_path / f"cut{attempt}"
+        p = subprocess.Popen([*ANIMATA, "study", "run", str(study_path), "--out", str(cut)], stdout=subprocess.PIPE,
+                             stderr=subprocess.PIPE, text=True, start_new_session=True)
+        first = cut / "seed-3" / "first" / "history.csv"
+        t0 = time.monotonic()
+        while not first.is_file() and time.monotonic() - t0 < 300 and p.poll() is None:
+            time.sleep(0.05)
+        os.killpg(p.pid, signal.SIGINT)  # Ctrl-C at a terminal reaches the whole group
+        _, err = p.communicate(timeout=300)
+        if not (p.returncode == 0 and (cut / "seed-4" / runner.FINAL).exists()):
+            break
     assert p.returncode == 130, err
     assert "rerun 'animata study run" in err or "interrupted" in err
     assert not (cut / "seed-4" / runner.FINAL).exists()  # it stopped, it did not run on

@@ -327,3 +327,16 @@ def test_an_arm_with_validation_but_no_tests_is_refused(tmp_path):
     val = VALIDATED[VALIDATED.index("[[validation]]"):VALIDATED.index("[[tests]]")]
     r = _bad(tmp_path, arm + val)
     assert r.returncode == 2 and "takes its validation from 'ground' too" in r.stderr, r.stderr
+
+
+@pytest.mark.parametrize("name", [n for n in spec.names() if any(t.kind == "bearings" for t in spec.load(n).tests)])
+def test_no_stage_trains_on_a_test_or_validation_bearing(name):
+    """A bearings study's cases (start yaw, sign of the light) are held out from every training
+    pattern of every stage, its arms' extra patterns included."""
+    s = spec.load(name)
+    cases = {(float(y), float(t.params.get("brightness", 1.0)) > 0) for t in s.tests + s.validation
+             for y in t.params.get("yaws", [])}
+    for st in s.stages:
+        sc = scenario_mod.load(st.scenario)
+        trained = {(float(p.yaw_deg), float(p.lights[0].brightness) > 0) for p in sc.patterns if p.lights}
+        assert not trained & cases, (st.name, trained & cases)

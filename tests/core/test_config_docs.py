@@ -58,14 +58,16 @@ def test_legacy_is_each_declared_legacy_value_and_the_old_runs_keys_stay():
     # what a run folder written before each key existed ran with
     assert config.LEGACY[("ann", "light_gain")] == 1.0 and config.LEGACY[("cpg", "phase_synapses")] is False
     assert config.LEGACY[("fitness", "creatures")] == "sum" and config.LEGACY[("fitness", "propulsion_window")] == 0.0
-    assert len(config.LEGACY) == 22  # 25 before three keys with a legacy value were retired (docs/retired.md)
+    # 25 before three keys with a legacy value were retired (docs/retired.md), then fitness.facing
+    assert len(config.LEGACY) == 23 and config.LEGACY[("fitness", "facing")] == "sensed"
 
 
 def test_an_old_style_config_with_the_fitness_keys_under_episode_loads_into_fitness():
     """A config.toml written before [fitness] existed: its keys under [episode], old names."""
     old = config.Config().to_dict()
     fit = old.pop("fitness")
-    old["episode"].update({k: fit[k] for k in fit if k != "creatures"})
+    # the keys [episode] held then (fitness.facing came after the section, so never lived there)
+    old["episode"].update({k: fit[k] for k in fit if ("episode", k) in config.RENAMED})
     old["episode"].update({"swarm_fitness": "weakest", "propulsion_window": 5.0, "arrival_weight": 3.0})
     cfg = config.from_dict(old, "old config.toml")
     assert (cfg.fitness.creatures, cfg.fitness.propulsion_window, cfg.fitness.arrival_weight) == ("weakest", 5.0, 3.0)

@@ -141,8 +141,11 @@ def test_tiny_study_killed_midway_resumes_to_the_same_numbers(tmp_path):
     # then nothing was interrupted, and it tries again in a fresh folder (at most three times)
     for attempt in range(3):
         cut = tmp_path / f"cut{attempt}"
+        # SIGINT as at a terminal: a test run started in the background inherits it ignored, and
+        # animata leaves an inherited ignore as it is (animata/cli/main.py)
         p = subprocess.Popen([*ANIMATA, "study", "run", str(study_path), "--out", str(cut)], stdout=subprocess.PIPE,
-                             stderr=subprocess.PIPE, text=True, start_new_session=True)
+                             stderr=subprocess.PIPE, text=True, start_new_session=True,
+                             preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
         first = cut / "seed-3" / "first" / "history.csv"
         t0 = time.monotonic()
         while not first.is_file() and time.monotonic() - t0 < 300 and p.poll() is None:

@@ -10,27 +10,24 @@ from __future__ import annotations
 import numpy as np
 
 
-def _per_light(site_pos: np.ndarray, site_axis: np.ndarray, lights: np.ndarray) -> np.ndarray:
-    """(..., n_lights): each light's term of eq. (1), Br cos(theta_L) (times the falloff), 0 behind."""
+def _per_light(site_pos: np.ndarray, site_axis: np.ndarray, lights: np.ndarray, behind: bool = False) -> np.ndarray:
+    """(..., n_lights): each light's term of eq. (1), Br cos(theta_L) (times the falloff), 0 behind
+    (behind=True: the cosine over the full circle, for light_cosine)."""
     d = lights[..., :3] - site_pos[..., None, :]
     r = np.sqrt(np.einsum("...k,...k->...", d, d))
     cos = np.einsum("...k,...k->...", d, site_axis[..., None, :]) / np.maximum(r, 1e-9)
     br = lights[..., 3]
     r0 = lights[..., 4]
     scale = np.where(r0 > 0, np.minimum(1.0, (r0 / np.maximum(r, 1e-9)) ** 2), 1.0)
-    return np.where(cos > 0.0, br * scale * cos, 0.0)
+    term = br * scale * cos
+    return term if behind else np.where(cos > 0.0, term, 0.0)
 
 
 def light_cosine(site_pos: np.ndarray, site_axis: np.ndarray, lights: np.ndarray) -> np.ndarray:
     """Br cos(theta_L) (times the falloff) summed over the lights and clipped to [-1, 1], over the
     full circle: eq. (1) without its cut at 90 deg, so a light behind reads -Br cos of its angle
     from behind. Not a sensor: the fitness.facing = "cosine" reading of eq. (12)'s L. Returns (...)."""
-    d = lights[..., :3] - site_pos[..., None, :]
-    r = np.sqrt(np.einsum("...k,...k->...", d, d))
-    cos = np.einsum("...k,...k->...", d, site_axis[..., None, :]) / np.maximum(r, 1e-9)
-    r0 = lights[..., 4]
-    scale = np.where(r0 > 0, np.minimum(1.0, (r0 / np.maximum(r, 1e-9)) ** 2), 1.0)
-    return np.clip((lights[..., 3] * scale * cos).sum(axis=-1), -1.0, 1.0)
+    return np.clip(_per_light(site_pos, site_axis, lights, behind=True).sum(axis=-1), -1.0, 1.0)
 
 
 def light_strength(site_pos: np.ndarray, site_axis: np.ndarray, lights: np.ndarray) -> np.ndarray:

@@ -172,6 +172,9 @@ class CPGSection:
     motor_synapses: bool = key(True, "evolved CPG-to-actuator weights, one per DOF")
     posture: float = key(1.0, "> 0 adds one ANN output per DOF, a posture offset in [-posture, posture]", paper=0.0,
                          legacy=0.0, range="[0, 5]")
+    steering: float = key(0.0, "> 0 adds evolved crossed synapses from the eyes' left-right difference to each DOF's "
+                          "torque offset, o_i += steering k_i sum_s side_s S_L,s (docs/paper.md, \"Steering synapses\")",
+                          paper=0.0, legacy=0.0, range="[0, 20]")
     phase_synapses: bool = key(True, "two CPG-to-actuator synapses per DOF that give each joint its own phase",
                                paper=False, legacy=False)
     medium_synapses: bool = key(False, "a second set of phase synapses for the water, mixed by the medium",

@@ -19,7 +19,10 @@ so that each joint also gets its own phase (animata/control/cpg.py). With `mediu
 `cpg.medium_synapses`) the phase synapses come twice, the land set (c, s) then the water set
 (c, s), and the medium the sensors read selects between them (animata/control/policy.py). With
 `negative` (config `ann.negative_light_input`) each sensor also gives S_L- (eq. 1 over the negative
-lights alone), read after the joints' inputs.
+lights alone), read after the joints' inputs. With `steering` (config `cpg.steering` > 0) the genome
+ends with one more weight k_i per DOF, a crossed synapse from the eyes' left-right difference
+D = sum_s side_s S_L,s to the joint's torque offset: torque_i = gear_i tanh(... + o_i + steering k_i D)
+(animata/control/policy.py; docs/paper.md, "Steering synapses").
 """
 from __future__ import annotations
 
@@ -46,6 +49,7 @@ class Layout:
     phase: bool = False
     medium: bool = False  # a second set of phase synapses, for the water (cpg.medium_synapses)
     negative: bool = False  # one more input per sensor, S_L- (ann.negative_light_input), after the joints'
+    steering: bool = False  # one crossed synapse per DOF from the eyes' difference (cpg.steering), last
 
     @property
     def n_inputs(self) -> int:
@@ -67,7 +71,11 @@ class Layout:
 
     @property
     def n_genes(self) -> int:
-        return self.n_ann_genes + self.n_motor_genes
+        return self.n_ann_genes + self.n_motor_genes + self.n_steering_genes
+
+    @property
+    def n_steering_genes(self) -> int:
+        return self.n_dof if self.steering else 0
 
     @property
     def n_motor_genes(self) -> int:
@@ -80,7 +88,15 @@ class Layout:
         synapses with `phase` (land then water, (m, 4 n_dof), with `medium`)."""
         if not self.motor and not self.phase:
             return np.ones((len(genomes), self.n_dof))
-        return genomes[:, self.n_ann_genes:]
+        return genomes[:, self.n_ann_genes:self.n_ann_genes + self.n_motor_genes]
+
+    def synapses(self, genomes: np.ndarray) -> np.ndarray:
+        """The motor (or phase) synapses, then with `steering` the n_dof steering synapses k_i:
+        everything a controller row needs besides the ANN's layers (Policy.act splits them)."""
+        motor = self.motor_weights(genomes)
+        if not self.steering:
+            return motor
+        return np.concatenate([motor, genomes[:, self.n_genes - self.n_dof:]], axis=1)
 
     def cpg_parameters(self, out: np.ndarray, cpg) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
         """ANN outputs v in (0, 1), (rows, n_outputs) -> g, b (and the posture offsets o, else None).
@@ -108,7 +124,7 @@ class Layout:
         r, c = self.shapes[-1]
         last = self.n_ann_genes - r * c
         genes[last:self.n_ann_genes].reshape(r, c)[:, -1] = temperature * np.log(v / (1 - v))
-        genes[self.n_ann_genes:] = motor
+        genes[self.n_ann_genes:self.n_ann_genes + self.n_motor_genes] = motor
         return genes
 
     def with_negative_input(self, genome: np.ndarray) -> np.ndarray:
@@ -134,4 +150,4 @@ def layout_for(world: "World", cfg: "Config") -> Layout:
     """The controller layout of cfg for the world's creature (its sensors and DOFs)."""
     return Layout(world.n_sensors, world.n_dof, cfg.ann.hidden, cfg.cpg.motor_synapses, cfg.cpg.posture > 0,
                   cfg.cpg.phase_synapses, cfg.cpg.phase_synapses and cfg.cpg.medium_synapses,
-                  cfg.ann.negative_light_input)
+                  cfg.ann.negative_light_input, cfg.cpg.steering > 0)

@@ -50,6 +50,18 @@ def body_medium(body_pos: np.ndarray, water, pressure_threshold: float) -> np.nd
     return (water.pressure(body_pos) > pressure_threshold).mean(axis=-1)
 
 
+def steering_offsets(k: np.ndarray, s_l: np.ndarray, side: np.ndarray, gain: float) -> np.ndarray:
+    """(n, ndof) torque offsets gain k_i D of the steering synapses k (n, ndof), D = sum_s side_s S_L,s
+    from the rows' S_L (n, nsens) as the sensors give it (eq. 1, without ann.light_gain). D is odd
+    under the body's mirror, and eq. (1) is odd in Br, so a light mirrored to the other side, or a
+    negative light in its place, turns the body the other way by exactly as much (a Braitenberg
+    vehicle's crossed wiring)."""
+    d = s_l[:, 0] * side[0]
+    for j in range(1, len(side)):  # a fixed order: the sum does not depend on the batch's shape
+        d = d + s_l[:, j] * side[j]
+    return gain * k * d[:, None]
+
+
 class Policy:
     """The controllers of `rows` rows: their layout, input conditioning and CPG state."""
 
@@ -68,11 +80,14 @@ class Policy:
         # the phase synapses' mix reads the body's share in water, not the sensors' S_P
         self.reads_body = self.layout.medium and cfg.sensors.medium_sensing == "body"
         self.last_outputs: np.ndarray | None = None  # the ANN outputs of the last act()
+        # cpg.steering: each optical sensor's side (+1 left, -1 right, 0 midline) and the synapses' gain
+        self.side = np.asarray(world.creature.sensor_side or [0.0] * world.n_sensors, dtype=np.float64)
+        self.steering = cfg.cpg.steering
 
     def controllers(self, genomes: np.ndarray, row_ind: np.ndarray) -> tuple[list[np.ndarray], np.ndarray]:
         """(layer weights, motor synapses) per row; row r runs genome row_ind[r]."""
         weights = [lw[row_ind] for lw in self.layout.unpack(genomes)]
-        return weights, self.layout.motor_weights(genomes)[row_ind]
+        return weights, self.layout.synapses(genomes)[row_ind]
 
     def reset(self) -> None:
         """Every row's CPG back to its start state."""
@@ -108,6 +123,10 @@ class Policy:
         out = ann.forward(weights, inputs)
         self.last_outputs = out
         g, b, o = self.layout.cpg_parameters(out, self.cfg.cpg)
+        if self.layout.steering:  # the last n_dof synapses are the steering ones (Layout.synapses)
+            motor, k = motor[:, :-self.layout.n_dof], motor[:, -self.layout.n_dof:]
+            turn = steering_offsets(k, reading[..., 0].reshape(n, -1), self.side, self.steering)
+            o = turn if o is None else o + turn
         if self.layout.phase:
             if self.layout.medium:  # cpg.medium_synapses: S_P (the sensors' or the body's) picks the set
                 motor = self.medium_mix(motor, reading, medium)

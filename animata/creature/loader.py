@@ -42,6 +42,9 @@ class CreatureInfo:
     bottom_z_m: float = 0.0
     # For every driven DOF, the index (0..n_actuated_joints-1) of its physical joint.
     dof_group: list[int] = field(default_factory=list)
+    # For every sensor, which side of the body it sits on in the default pose: +1 left (+y of the
+    # root's frame), -1 right, 0 on the midline (cpg.steering reads the eyes' difference by it).
+    sensor_side: list[float] = field(default_factory=list)
 
 
 _NOT_FINITE = {"nan", "inf", "infinity"}
@@ -207,6 +210,7 @@ def load_creature(path: str | None = None) -> CreatureInfo:
     geoms = [g for g in range(model.ngeom) if model.geom_bodyid[g] != 0]
     xaxis = data.xmat[root].reshape(3, 3)[:, 0].copy()
     lo, hi = _extent(model, data, geoms, xaxis)
+    sensor_side = _sides(model, data, root, sensors, float(hi - lo))
     zlo, _ = _extent(model, data, geoms, np.array([0.0, 0.0, 1.0]))
 
     return CreatureInfo(
@@ -224,7 +228,19 @@ def load_creature(path: str | None = None) -> CreatureInfo:
         n_actuated_joints=len(groups),
         bottom_z_m=float(zlo),
         dof_group=dof_group,
+        sensor_side=sensor_side,
     )
+
+
+def _sides(model, data, root: int, sensors: list[str], length_m: float) -> list[float]:
+    """+1 / -1 / 0 per sensor site: left of, right of, or on the root's x-z plane (within 1 % of the
+    body length) in the default pose."""
+    yaxis = data.xmat[root].reshape(3, 3)[:, 1]
+    out = []
+    for n in sensors:
+        y = float((data.site_xpos[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, n)] - data.xpos[root]) @ yaxis)
+        out.append(0.0 if abs(y) <= 0.01 * length_m else float(np.sign(y)))
+    return out
 
 
 _WARNED: set = set()

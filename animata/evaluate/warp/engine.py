@@ -149,6 +149,9 @@ class WarpSimulator:
         self.reads_body = int(lay.medium and cfg.sensors.medium_sensing == "body")
         self.creature_bodies = i32(world.creature_bodies)
         self.medium = wp.zeros(rows, dtype=f32)
+        # cpg.steering: the steering synapses' first gene (-1: none) and each sensor's side
+        self.steer0 = lay.n_genes - lay.n_dof if lay.steering else -1
+        self.side = wp.array(np.asarray(world.creature.sensor_side or [0.0] * world.n_sensors, dtype=np.float32))
         self.dt = world.dt
         self.speed_limit2 = (cfg.episode.max_speed * world.creature.length_m * world.dt) ** 2
 
@@ -191,7 +194,8 @@ class WarpSimulator:
                   inputs=[x, self.genomes, rpi, lay.n_ann_genes, self.synapse_kind, self.table, self.n_inh,
                           cp.a, cp.tr, cp.ta, w.dt / cp.dt_substeps, cp.dt_substeps, cp.g_max, cp.b_min, cp.b_max,
                           cp.posture, int(lay.posture), cp.output_scale, QUADRATURE_GAIN, w.n_dof, n_cre,
-                          self.reading, w.n_sensors, self.reads_body, self.medium, self.actuators, self.cx, self.cz,
+                          self.reading, w.n_sensors, self.reads_body, self.medium, self.steer0, cp.steering,
+                          self.side, self.actuators, self.cx, self.cz,
                           self.cy],
                   outputs=[d.ctrl])
         if self.fluid.active:

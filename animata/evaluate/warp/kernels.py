@@ -136,6 +136,7 @@ def cpg_torques(out: wp.array2d(dtype=wp.float32), genomes: wp.array2d(dtype=wp.
                 scale: wp.float32, quadrature_gain: wp.float32, n_dof: int, n_cre: int,
                 reading: wp.array3d(dtype=wp.float32), n_sens: int,
                 reads_body: int, medium: wp.array(dtype=wp.float32),
+                steer0: int, steering: wp.float32, side: wp.array(dtype=wp.float32),
                 actuators: wp.array2d(dtype=wp.int32),
                 x: wp.array2d(dtype=wp.float32), z: wp.array2d(dtype=wp.float32),
                 y: wp.array2d(dtype=wp.float32), ctrl: wp.array2d(dtype=wp.float32)):
@@ -144,7 +145,9 @@ def cpg_torques(out: wp.array2d(dtype=wp.float32), genomes: wp.array2d(dtype=wp.
     synapse_kind: 0 = no motor synapses, 1 = one motor synapse per DOF, 2 = phase synapses (c, s),
     3 = a land and a water set of them mixed by the row's mean S_P (cpg.medium_synapses), or with
     reads_body by medium[row], the share of its bodies in water (sensors.medium_sensing = body).
-    has_posture: 0 or 1, the ANN outputs' layout (animata.control.controller.Layout)."""
+    has_posture: 0 or 1, the ANN outputs' layout (animata.control.controller.Layout).
+    steer0: the first steering synapse's gene (cpg.steering), or -1 without them; side: each
+    sensor's side, +1 left, -1 right, 0 midline (animata.control.policy.steering_offsets)."""
     row = wp.tid()
     w = row // n_cre
     k = row - w * n_cre
@@ -173,6 +176,10 @@ def cpg_torques(out: wp.array2d(dtype=wp.float32), genomes: wp.array2d(dtype=wp.
             for j in range(n_sens):
                 p += reading[row, j, 2]
             p = p / wp.float32(n_sens)
+    d = wp.float32(0.0)  # the eyes' left-right difference D (steer0 >= 0)
+    if steer0 >= 0:
+        for j in range(n_sens):
+            d += side[j] * reading[row, j, 0]
     for i in range(n_dof):
         u = wp.max(x[row, i], wp.float32(0.0)) - z[row, i]
         if synapse_kind >= 2:
@@ -186,6 +193,8 @@ def cpg_torques(out: wp.array2d(dtype=wp.float32), genomes: wp.array2d(dtype=wp.
         u = u / scale
         if has_posture != 0:
             u = u + posture * (wp.float32(2.0) * out[row, 2 * n_dof + i] - wp.float32(1.0))
+        if steer0 >= 0:
+            u = u + steering * genomes[ind, steer0 + i] * d
         torque = wp.tanh(u)
         if synapse_kind == 1:
             torque = torque * genomes[ind, synapse0 + i]

@@ -16,13 +16,10 @@ from animata.control.cpg import CPG
 from animata.control.controller import layout_for
 from animata.run.replay import simulate_genome
 from animata.world.load import load_world
+from gait_fixture import cfg_for, handset
 
 C = CPGSection()
 DT = 1 / 60
-
-
-def cfg_for(scenario: str, preset: str = "quick"):
-    return config.build(preset, overrides={"run": {"scenario": scenario}})
 
 
 def mixed_output(c: float, s: float, seconds: float = 30.0, b: float = 20.0) -> np.ndarray:
@@ -55,35 +52,6 @@ def test_phase_synapses_oscillate_from_table3_and_set_each_joints_phase(lag_deg)
     assert np.ptp(lagged) > 0.5 and abs(lagged.mean()) < 0.15, "a full swing around zero"
     measured = math.degrees(wrap(p_ref - p_lag))  # positive: the mixed joint swings later
     assert measured == pytest.approx(lag_deg, abs=12.0), f"asked a lag of {lag_deg} deg, measured {measured:.1f}"
-
-
-def handset(cfg, world, bend: float, waves: float = 0.0, walk: bool = False, g: float = 0.9,
-            b: float = 0.5) -> np.ndarray:
-    """A genome that ignores its sensors. Every spine yaw joint holds the bend `bend` (a posture
-    offset) and, unless `walk`, swings with a lag growing `waves` cycles from head to tail. With
-    `walk` the spine is still and the legs trot instead: diagonal pairs in phase, each leg's lift
-    (x hinge) a quarter cycle ahead of its swing (z hinge), the right legs mirrored."""
-    lay = layout_for(world, cfg)
-    n = world.n_dof
-    joint = {j: i for i, j in enumerate(world.creature.dof_joints)}
-    spine = [joint[f"spine{k}_z"] for k in range(1, 9)]
-    out = np.full(lay.n_outputs, 0.5)
-    out[:n], out[n:2 * n] = g, b
-    out[2 * n + np.array(spine)] = 0.5 + 0.5 * bend / cfg.cpg.posture
-    c, s = np.zeros(n), np.zeros(n)
-
-    def swing(i: int, lag: float) -> None:
-        sign = -1.0 if i % 2 else 1.0  # the ring's odd neurons swing in antiphase to the even ones
-        c[i], s[i] = sign * np.cos(lag), sign * np.sin(lag)
-    if walk:
-        for leg, lag in (("shoulder_l", 0.0), ("hip_r", 0.0), ("shoulder_r", np.pi), ("hip_l", np.pi)):
-            mirror = 0.0 if leg.endswith("_l") else np.pi
-            swing(joint[leg + "_z"], lag + mirror)
-            swing(joint[leg + "_x"], lag + np.pi / 2 + mirror)
-    else:
-        for k, i in enumerate(spine):
-            swing(i, 2 * np.pi * waves * k / len(spine))
-    return lay.constant_genome(out, np.concatenate([c, s]))
 
 
 @pytest.mark.parametrize("scenario, bend, steps", [("ground", 0.15, 600), ("water", 0.5, 300)])

@@ -373,6 +373,22 @@ def test_negative_light_input_matches_the_c_engine(wp):
     _close_v(rw, rc)
 
 
+def test_steering_synapses_match_the_c_engine(wp):
+    """cpg.steering: the genomes' steering synapses (their last n_dof genes) turn the creature as
+    the C engine's do, from patterns A and B where the eyes' difference is large from the start."""
+    cfg, world = _cfg("ground", cpg={"steering": 1.0})
+    genomes = _genomes(cfg, world, 2, 5)
+    assert genomes[:, -world.n_dof:].std() > 0.3  # the synapses carry weight
+    rw, rc, qw, qc, _ = _both(cfg, world, genomes, 30)
+    _report("ground steering", rw, rc, qw, qc)
+    unsteered = genomes.copy()
+    unsteered[:, -world.n_dof:] = 0.0
+    q0 = _both(cfg, world, unsteered, 30)[3]
+    assert np.abs(q0[:, :, :3] - qc[:, :, :3]).max() > 10 * ROOT_TOL_M, "the synapses change the trajectory"
+    assert np.abs(qw[:, :, :3] - qc[:, :, :3]).max() < ROOT_TOL_M
+    _close_v(rw, rc)
+
+
 def test_body_medium_sensing_matches_the_c_engine(wp):
     """The example shore10-body (its recipe reads the phase synapses' mix along the body): each
     period's mix reads the share of the bodies under water, as the C engine's body_medium computes

@@ -154,6 +154,9 @@ class ANNSection:
                             paper=1.0, legacy=1.0, range="(0, 100]")
     inputs: str = key("centred", 'Table 2\'s inputs as they are ("raw"), or minus their upright rest values '
                       '("centred")', paper="raw", legacy="raw", choices=("raw", "centred"))
+    light_input: bool = key(True, "the ANN reads S_L (and S_L-); false: the eyes reach the CPG through the steering "
+                            "synapses alone (cpg.steering), so every response to a light is odd in its side and in Br",
+                            paper=True, legacy=True)
     negative_light_input: bool = key(False, "each optical sensor also gives S_L-, eq. (1) over the negative lights "
                                      "alone", paper=False, legacy=False)
 
@@ -401,6 +404,8 @@ def _cross_checks(cfg: Config, need) -> None:
     need(not extra or cfg.run.engine in ("local", "warp"),
          f"run.extra_scenarios is supported by --engine local and warp only, not {cfg.run.engine!r}")
     need(cfg.cpg.inhibitors % 2 == 0, f"cpg.inhibitors must be even and >= 0, got {cfg.cpg.inhibitors}")
+    need(cfg.ann.light_input or cfg.cpg.steering > 0,
+         "ann.light_input = false needs cpg.steering > 0 (else nothing reads the optical sensors)")
     need(cfg.cpg.b_max >= cfg.cpg.b_min, "cpg.b_min must be in [0, b_max]")
     need(not cfg.cpg.medium_synapses or cfg.cpg.phase_synapses,
          "cpg.medium_synapses = true needs cpg.phase_synapses = true (it is a second set of them, for the water)")

@@ -70,7 +70,9 @@ class Policy:
         self.layout = layout_for(world, cfg)
         neg = self.layout.negative  # a fourth reading, S_L- (ann.negative_light_input), read after the joints
         # per reading: S_L, S_I, S_P (and S_L-, at the light's gain)
-        self.input_gain = np.array([cfg.ann.light_gain, 1.0, 1.0] + [cfg.ann.light_gain] * neg)
+        # (ann.light_input = false: the ANN's S_L inputs read 0, and the steering synapses alone see)
+        light = cfg.ann.light_gain if cfg.ann.light_input else 0.0
+        self.input_gain = np.array([light, 1.0, 1.0] + [light] * neg)
         # ann.inputs = centred: each input minus its upright-rest value (S_I = 1, cos(theta_A) = 1)
         self.centred = cfg.ann.inputs == "centred"
         self.input_rest = np.array([0.0, 1.0, 0.0] + [0.0] * neg)

@@ -141,7 +141,7 @@ class WarpSimulator:
         self.rho_g = float(water.density * water.gravity) if self.has_water else 0.0
         self.perceive = (float(sc.perceive_brightness), float(sc.perceive_radius * world.creature.length_m))
         centred = cfg.ann.inputs == "centred"
-        self.gain = wp.vec3(cfg.ann.light_gain, 1.0, 1.0)
+        self.gain = wp.vec3(cfg.ann.light_gain if cfg.ann.light_input else 0.0, 1.0, 1.0)  # ann.light_input
         self.rest = wp.vec3(0.0, 1.0, 0.0) if centred else wp.vec3(0.0, 0.0, 0.0)
         self.cos_rest = 1.0 if centred else 0.0
         self.synapse_kind = (3 if lay.medium else 2) if lay.phase else (1 if lay.motor else 0)

@@ -74,3 +74,27 @@ def test_steering_synapses_turn_a_walker_to_a_light_on_either_side_and_from_a_ne
     # blind, the steered walker is the straight one: the synapses read only the eyes
     assert np.allclose(r["root"][1, 1], r["root"][1, 0], rtol=0, atol=1e-12)
     assert np.allclose(r["root"][1, 0], r["root"][0, 0], rtol=0, atol=1e-12), "the straight walker is blind anyway"
+
+
+@pytest.mark.parametrize("light_input", [True, False])
+def test_without_light_input_only_the_synapses_see(light_input):
+    """ann.light_input = false: the ANN's outputs do not depend on S_L, and the torques still do
+    (through the steering synapses)."""
+    from animata.control.policy import Policy
+    cfg = cfg_for("ground", cpg={"steering": 1.0}, ann={"light_input": light_input})
+    world = load_world(cfg)
+    policy = Policy(world, cfg, 2)
+    genome = np.random.default_rng(1).uniform(-1, 1, (1, layout_for(world, cfg).n_genes))
+    weights, synapses = policy.controllers(genome, np.zeros(2, dtype=np.int64))
+    policy.reset()
+    reading = np.zeros((2, world.n_sensors, 3))
+    reading[..., 1] = 1.0  # upright
+    reading[0, :, 0], reading[1, :, 0] = [0.9, 0.2], [0.2, 0.9]  # a light to the left, then to the right
+    still = np.zeros((2, world.n_dof))
+    torque = policy.act(weights, synapses, reading, still, still)
+    out = policy.last_outputs
+    assert np.abs(torque[0] - torque[1]).max() > 0.01, "the eyes turn the joints either way"
+    if light_input:
+        assert np.abs(out[0] - out[1]).max() > 1e-3, "the ANN sees the light too"
+    else:
+        assert np.array_equal(out[0], out[1]), "the ANN cannot tell the two lights apart"

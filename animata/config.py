@@ -178,6 +178,9 @@ class CPGSection:
     steering: float = key(0.0, "> 0 adds evolved crossed synapses from the eyes' left-right difference to each DOF's "
                           "torque offset, o_i += steering k_i sum_s side_s S_L,s (docs/paper.md, \"Steering synapses\")",
                           paper=0.0, legacy=0.0, range="[0, 20]")
+    steering_memory: float = key(0.0, "seconds: when no sensor sees a light, the steering synapses keep reading the "
+                                 "eyes' last difference, fading with this time constant; 0 = they read 0 "
+                                 "(docs/paper.md, \"Steering synapses\")", paper=0.0, legacy=0.0, range="[0, 60] seconds")
     phase_synapses: bool = key(True, "two CPG-to-actuator synapses per DOF that give each joint its own phase",
                                paper=False, legacy=False)
     medium_synapses: bool = key(False, "a second set of phase synapses for the water, mixed by the medium",
@@ -406,6 +409,8 @@ def _cross_checks(cfg: Config, need) -> None:
     need(cfg.cpg.inhibitors % 2 == 0, f"cpg.inhibitors must be even and >= 0, got {cfg.cpg.inhibitors}")
     need(cfg.ann.light_input or cfg.cpg.steering > 0,
          "ann.light_input = false needs cpg.steering > 0 (else nothing reads the optical sensors)")
+    need(cfg.cpg.steering_memory == 0 or cfg.cpg.steering > 0,
+         "cpg.steering_memory > 0 needs cpg.steering > 0 (it is the steering synapses' memory)")
     need(cfg.cpg.b_max >= cfg.cpg.b_min, "cpg.b_min must be in [0, b_max]")
     need(not cfg.cpg.medium_synapses or cfg.cpg.phase_synapses,
          "cpg.medium_synapses = true needs cpg.phase_synapses = true (it is a second set of them, for the water)")

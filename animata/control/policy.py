@@ -50,16 +50,27 @@ def body_medium(body_pos: np.ndarray, water, pressure_threshold: float) -> np.nd
     return (water.pressure(body_pos) > pressure_threshold).mean(axis=-1)
 
 
-def steering_offsets(k: np.ndarray, s_l: np.ndarray, side: np.ndarray, gain: float) -> np.ndarray:
-    """(n, ndof) torque offsets gain k_i D of the steering synapses k (n, ndof), D = sum_s side_s S_L,s
-    from the rows' S_L (n, nsens) as the sensors give it (eq. 1, without ann.light_gain). D is odd
-    under the body's mirror, and eq. (1) is odd in Br, so a light mirrored to the other side, or a
-    negative light in its place, turns the body the other way by exactly as much (a Braitenberg
-    vehicle's crossed wiring)."""
+def eye_difference(s_l: np.ndarray, side: np.ndarray) -> np.ndarray:
+    """(n,) D = sum_s side_s S_L,s from the rows' S_L (n, nsens) as the sensors give it (eq. 1,
+    without ann.light_gain). D is odd under the body's mirror, and eq. (1) is odd in Br, so a light
+    mirrored to the other side, or a negative light in its place, gives -D (a Braitenberg vehicle's
+    crossed wiring)."""
     d = s_l[:, 0] * side[0]
     for j in range(1, len(side)):  # a fixed order: the sum does not depend on the batch's shape
         d = d + s_l[:, j] * side[j]
-    return gain * k * d[:, None]
+    return d
+
+
+def steering_offsets(k: np.ndarray, s_l: np.ndarray, side: np.ndarray, gain: float) -> np.ndarray:
+    """(n, ndof) torque offsets gain k_i D of the steering synapses k (n, ndof) (eye_difference)."""
+    return gain * k * eye_difference(s_l, side)[:, None]
+
+
+def remembered(d: np.ndarray, s_l: np.ndarray, last: np.ndarray, fade: float) -> np.ndarray:
+    """cpg.steering_memory: D where some sensor sees a light (S_L != 0), else the last D times
+    `fade` = exp(-dt / memory): a light that leaves the field of view keeps turning the body the way
+    it did, for about the memory's time constant."""
+    return np.where((s_l != 0.0).any(axis=1), d, last * fade)
 
 
 class Policy:
@@ -85,6 +96,9 @@ class Policy:
         # cpg.steering: each optical sensor's side (+1 left, -1 right, 0 midline) and the synapses' gain
         self.side = np.asarray(world.creature.sensor_side or [0.0] * world.n_sensors, dtype=np.float64)
         self.steering = cfg.cpg.steering
+        tau = cfg.cpg.steering_memory  # the eyes' last difference D, per row, and its fade per period
+        self.fade = float(np.exp(-world.dt / tau)) if tau > 0 else None
+        self.last_d = np.zeros(rows)
 
     def controllers(self, genomes: np.ndarray, row_ind: np.ndarray) -> tuple[list[np.ndarray], np.ndarray]:
         """(layer weights, motor synapses) per row; row r runs genome row_ind[r]."""
@@ -94,6 +108,7 @@ class Policy:
     def reset(self) -> None:
         """Every row's CPG back to its start state."""
         self.cpg.reset(np.broadcast_to(self.x0, self.cpg.x.shape))
+        self.last_d[:] = 0.0
 
     def medium_mix(self, motor: np.ndarray, reading: np.ndarray, medium: np.ndarray | None = None) -> np.ndarray:
         """(n, 2 n_dof) phase synapses from the land and water sets (n, 4 n_dof): (1 - p) land + p water,
@@ -127,7 +142,11 @@ class Policy:
         g, b, o = self.layout.cpg_parameters(out, self.cfg.cpg)
         if self.layout.steering:  # the last n_dof synapses are the steering ones (Layout.synapses)
             motor, k = motor[:, :-self.layout.n_dof], motor[:, -self.layout.n_dof:]
-            turn = steering_offsets(k, reading[..., 0].reshape(n, -1), self.side, self.steering)
+            s_l = reading[..., 0].reshape(n, -1)
+            d = eye_difference(s_l, self.side)
+            if self.fade is not None:
+                d = self.last_d[rows] = remembered(d, s_l, self.last_d[rows], self.fade)
+            turn = self.steering * k * d[:, None]
             o = turn if o is None else o + turn
         if self.layout.phase:
             if self.layout.medium:  # cpg.medium_synapses: S_P (the sensors' or the body's) picks the set

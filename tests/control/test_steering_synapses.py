@@ -8,7 +8,7 @@ import pytest
 
 from animata.analysis.sensitivity import heading_error, simulate
 from animata.control.controller import layout_for
-from animata.control.policy import steering_offsets
+from animata.control.policy import remembered, steering_offsets
 from animata.creature.loader import builtin_xml, load_creature
 from animata.world.load import load_world
 from gait_fixture import cfg_for, handset
@@ -98,3 +98,45 @@ def test_without_light_input_only_the_synapses_see(light_input):
         assert np.abs(out[0] - out[1]).max() > 1e-3, "the ANN sees the light too"
     else:
         assert np.array_equal(out[0], out[1]), "the ANN cannot tell the two lights apart"
+
+
+def test_the_memory_holds_the_last_difference_while_nothing_is_seen_and_fades():
+    fade = float(np.exp(-1 / 60 / 0.5))  # memory 0.5 s at 60 Hz
+    last = np.array([0.4, -0.4, 0.4])
+    s_l = np.array([[0.7, 0.1], [0.0, 0.0], [0.0, 0.0]])  # the first row sees a light, the others nothing
+    d = np.array([0.6, 0.0, 0.0])
+    np.testing.assert_array_equal(remembered(d, s_l, last, fade), [0.6, -0.4 * fade, 0.4 * fade])
+    x = np.array([1.0])
+    for _ in range(30):  # half a second of nothing seen: 1/e of the last difference
+        x = remembered(np.zeros(1), np.zeros((1, 2)), x, fade)
+    assert x[0] == pytest.approx(np.exp(-1.0), rel=1e-12)
+    # a negative light is seen as well as a positive one: S_L < 0 is not "nothing"
+    np.testing.assert_array_equal(remembered(np.array([-0.3]), np.array([[-0.5, -0.2]]), np.array([0.9]), fade), [-0.3])
+
+
+def test_the_policy_remembers_a_light_that_left_the_view_for_its_time_constant():
+    """Through Policy.act: 10 periods of a light to the left, then 60 of nothing seen; the torques
+    of the policy with memory differ from those of the one without while the memory lasts."""
+    from animata.control.policy import Policy
+    torques, lasts = {}, {}
+    for tau in (0.0, 0.5):
+        cfg = cfg_for("ground", cpg={"steering": 1.0, "steering_memory": tau}, ann={"light_input": False})
+        world = load_world(cfg)
+        policy = Policy(world, cfg, 1)
+        genome = np.random.default_rng(2).uniform(-1, 1, (1, layout_for(world, cfg).n_genes))
+        weights, synapses = policy.controllers(genome, np.zeros(1, dtype=np.int64))
+        policy.reset()
+        reading = np.zeros((1, world.n_sensors, 3))
+        reading[..., 1] = 1.0
+        still = np.zeros((1, world.n_dof))
+        out, last = [], []
+        for t in range(70):
+            reading[0, :, 0] = [0.9, 0.3] if t < 10 else [0.0, 0.0]
+            out.append(policy.act(weights, synapses, reading, still, still)[0])
+            last.append(policy.last_d[0])
+        torques[tau], lasts[tau] = np.array(out), np.array(last)
+    np.testing.assert_array_equal(torques[0.0][:10], torques[0.5][:10])  # the same while the light is seen
+    assert lasts[0.5][9] == pytest.approx(0.6)
+    fade = np.exp(-(1 / 60) / 0.5)
+    np.testing.assert_allclose(lasts[0.5][10:], 0.6 * fade ** np.arange(1, 61), rtol=1e-12)
+    assert np.abs(torques[0.5][10:20] - torques[0.0][10:20]).max() > 0.01, "the memory turns the joints"

@@ -373,12 +373,12 @@ def test_negative_light_input_matches_the_c_engine(wp):
     _close_v(rw, rc)
 
 
-@pytest.mark.parametrize("light_input", [True, False])
-def test_steering_synapses_match_the_c_engine(wp, light_input):
+@pytest.mark.parametrize("light_input, memory", [(True, 0.0), (False, 1.0)])
+def test_steering_synapses_match_the_c_engine(wp, light_input, memory):
     """cpg.steering: the genomes' steering synapses (their last n_dof genes) turn the creature as
     the C engine's do, from patterns A and B where the eyes' difference is large from the start;
-    also with ann.light_input = false, where they alone see."""
-    cfg, world = _cfg("ground", cpg={"steering": 1.0}, ann={"light_input": light_input})
+    also with ann.light_input = false, where they alone see, and with their memory."""
+    cfg, world = _cfg("ground", cpg={"steering": 1.0, "steering_memory": memory}, ann={"light_input": light_input})
     genomes = _genomes(cfg, world, 2, 5)
     assert genomes[:, -world.n_dof:].std() > 0.3  # the synapses carry weight
     rw, rc, qw, qc, _ = _both(cfg, world, genomes, 30)

@@ -152,6 +152,9 @@ class WarpSimulator:
         # cpg.steering: the steering synapses' first gene (-1: none) and each sensor's side
         self.steer0 = lay.n_genes - lay.n_dof if lay.steering else -1
         self.side = wp.array(np.asarray(world.creature.sensor_side or [0.0] * world.n_sensors, dtype=np.float32))
+        tau = cfg.cpg.steering_memory  # cpg.steering_memory: each row's last D and its fade per period
+        self.fade = float(np.exp(-world.dt / tau)) if tau > 0 else 0.0
+        self.last_d = wp.zeros(rows, dtype=f32)
         self.dt = world.dt
         self.speed_limit2 = (cfg.episode.max_speed * world.creature.length_m * world.dt) ** 2
 
@@ -195,7 +198,7 @@ class WarpSimulator:
                           cp.a, cp.tr, cp.ta, w.dt / cp.dt_substeps, cp.dt_substeps, cp.g_max, cp.b_min, cp.b_max,
                           cp.posture, int(lay.posture), cp.output_scale, QUADRATURE_GAIN, w.n_dof, n_cre,
                           self.reading, w.n_sensors, self.reads_body, self.medium, self.steer0, cp.steering,
-                          self.side, self.actuators, self.cx, self.cz,
+                          self.side, self.fade, self.last_d, self.actuators, self.cx, self.cz,
                           self.cy],
                   outputs=[d.ctrl])
         if self.fluid.active:
@@ -221,6 +224,7 @@ class WarpSimulator:
                   inputs=[self.init_qpos, len(self.patterns), self.x0, w.n_creatures, w.n_dof, self.nq],
                   outputs=[self.d.qpos, self.cx, self.cz, self.unstable])
         mjw.forward(self.m, self.d)
+        self.last_d.zero_()
         self.fitness.reset()
 
     def _capture(self) -> None:

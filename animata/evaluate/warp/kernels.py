@@ -137,6 +137,7 @@ def cpg_torques(out: wp.array2d(dtype=wp.float32), genomes: wp.array2d(dtype=wp.
                 reading: wp.array3d(dtype=wp.float32), n_sens: int,
                 reads_body: int, medium: wp.array(dtype=wp.float32),
                 steer0: int, steering: wp.float32, side: wp.array(dtype=wp.float32),
+                fade: wp.float32, last_d: wp.array(dtype=wp.float32),
                 actuators: wp.array2d(dtype=wp.int32),
                 x: wp.array2d(dtype=wp.float32), z: wp.array2d(dtype=wp.float32),
                 y: wp.array2d(dtype=wp.float32), ctrl: wp.array2d(dtype=wp.float32)):
@@ -147,7 +148,8 @@ def cpg_torques(out: wp.array2d(dtype=wp.float32), genomes: wp.array2d(dtype=wp.
     reads_body by medium[row], the share of its bodies in water (sensors.medium_sensing = body).
     has_posture: 0 or 1, the ANN outputs' layout (animata.control.controller.Layout).
     steer0: the first steering synapse's gene (cpg.steering), or -1 without them; side: each
-    sensor's side, +1 left, -1 right, 0 midline (animata.control.policy.steering_offsets)."""
+    sensor's side, +1 left, -1 right, 0 midline (animata.control.policy.eye_difference); fade > 0:
+    cpg.steering_memory, the row's last D (last_d) faded by it where no sensor sees a light."""
     row = wp.tid()
     w = row // n_cre
     k = row - w * n_cre
@@ -178,8 +180,15 @@ def cpg_torques(out: wp.array2d(dtype=wp.float32), genomes: wp.array2d(dtype=wp.
             p = p / wp.float32(n_sens)
     d = wp.float32(0.0)  # the eyes' left-right difference D (steer0 >= 0)
     if steer0 >= 0:
+        seen = int(0)
         for j in range(n_sens):
             d += side[j] * reading[row, j, 0]
+            if reading[row, j, 0] != wp.float32(0.0):
+                seen = 1
+        if fade > wp.float32(0.0):
+            if seen == 0:
+                d = last_d[row] * fade
+            last_d[row] = d
     for i in range(n_dof):
         u = wp.max(x[row, i], wp.float32(0.0)) - z[row, i]
         if synapse_kind >= 2:

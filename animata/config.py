@@ -219,8 +219,8 @@ class Config:
 # "Sight steers"): raw inputs, T = 4, the light at gain 1, no posture offsets, one motor synapse
 # per DOF, per-gene mutation. Kept runnable so the comparison can always be rerun.
 LITERAL_CONTROLLER = {
-    "ann": {"inputs": "raw", "light_gain": 1.0},
-    "cpg": {"posture": 0.0, "phase_synapses": False},
+    "ann": {"inputs": "raw", "light_gain": 1.0, "light_input": True},
+    "cpg": {"posture": 0.0, "phase_synapses": False, "steering": 0.0, "steering_memory": 0.0},
     "ga": {"mutation": "gene"},
 }
 _QUICK_BUDGET = {"run": {"generations": 30}, "ga": {"population": 48}, "episode": {"steps": 600}}

@@ -151,10 +151,15 @@ def test_a_scenario_sets_its_own_config_defaults_and_the_command_line_wins(tmp_p
     path = tmp_path / "swarm-gain3.toml"
     path.write_text(src.replace('name = "swarm"', 'name = "swarm-gain3"') + "\n[config.ann]\nlight_gain = 3.0\n")
     swarm, ground, own = scenario_mod.load("swarm"), scenario_mod.load("ground"), scenario_mod.load(str(path))
-    # the built-in scenarios' [config] is their recipe's budget (and the swarm's physics), no controller key
-    assert "ann" not in swarm.config and "ann" not in ground.config
+    # the built-in swarm's [config] is its recipe's budget, physics and fitness, no controller key; the
+    # ground's recipe wires the eyes through the steering synapses, and leaves the light's gain alone
+    assert "ann" not in swarm.config and "light_gain" not in ground.config["ann"]
+    assert ground.config["cpg"] == {"steering": 1.0} and ground.config["ann"] == {"light_input": False}
     assert own.config["ann"] == {"light_gain": 3.0}
     assert config.build("quick", scenario_defaults=own.config).ann.light_gain == 3.0
     assert config.build("quick", scenario_defaults=ground.config).ann.light_gain == config.ANNSection().light_gain
+    # a preset on the command line sits above the recipe: the literal controller has no synapses
+    literal = config.build("literal", scenario_defaults=ground.config)
+    assert (literal.cpg.steering, literal.ann.light_input) == (0.0, True)
     given = config.build("quick", overrides={"ann": {"light_gain": 2.0}}, scenario_defaults=own.config)
     assert given.ann.light_gain == 2.0

@@ -58,8 +58,11 @@ def test_legacy_is_each_declared_legacy_value_and_the_old_runs_keys_stay():
     # what a run folder written before each key existed ran with
     assert config.LEGACY[("ann", "light_gain")] == 1.0 and config.LEGACY[("cpg", "phase_synapses")] is False
     assert config.LEGACY[("fitness", "creatures")] == "sum" and config.LEGACY[("fitness", "propulsion_window")] == 0.0
-    # 25 before three keys with a legacy value were retired (docs/retired.md), then fitness.facing
-    assert len(config.LEGACY) == 23 and config.LEGACY[("fitness", "facing")] == "sensed"
+    # 25 before three keys with a legacy value were retired (docs/retired.md), then fitness.facing,
+    # then the steering synapses' three keys
+    assert len(config.LEGACY) == 26 and config.LEGACY[("fitness", "facing")] == "sensed"
+    assert (config.LEGACY[("cpg", "steering")], config.LEGACY[("ann", "light_input")],
+            config.LEGACY[("cpg", "steering_memory")]) == (0.0, True, 0.0)
 
 
 def test_an_old_style_config_with_the_fitness_keys_under_episode_loads_into_fitness():

@@ -19,6 +19,19 @@ from animata.storage import atomic_write, atomic_write_text
 from animata.study.runner import CHECKS, FINAL, stage_dir
 
 
+def _shown_set(sets: dict, study_path) -> dict:
+    """A stage's set as its study file writes it: a creature path relative to the study file (the
+    spec resolves it to an absolute one, which names the machine the report was made on)."""
+    out = dict(sets)
+    c = out.get("run.creature")
+    if isinstance(c, str) and c:
+        try:
+            out["run.creature"] = str(Path(c).relative_to(Path(study_path).parent))
+        except ValueError:
+            out["run.creature"] = Path(c).name
+    return out
+
+
 def _json(p: Path, default=None):
     try:
         return json.loads(p.read_text())
@@ -141,7 +154,8 @@ def collect(study, out: Path) -> dict:
     return {"study": study.name, "behaviour": study.behaviour, "commit": commit(),
             "runs_made_at": made_with or None,
             "stages": [{"name": s.name, "scenario": Path(s.scenario).name if s.scenario.endswith(".toml") else s.scenario,
-                        "preset": s.preset, "set": s.set, "generations": s.generations, "init_from": s.init_from}
+                        "preset": s.preset, "set": _shown_set(s.set, study.path), "generations": s.generations,
+                        "init_from": s.init_from}
                        for s in study.stages],
             "tests": [{"name": t.name, "kind": t.kind, "control": t.control,
                        "params": {k: (Path(v).name if k == "scenario" else v) for k, v in t.params.items()},

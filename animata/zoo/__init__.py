@@ -118,6 +118,12 @@ def add(name: str, study, out: Path, report: dict, seed: int | None = None, forc
             shutil.copyfile(src / f, tmp / f)
     if chosen != "best":  # the entry's best.json is the genome the held-out figures are of
         shutil.copyfile(src / f"{chosen}.json", tmp / "best.json")
+    if (tmp / "creature.xml").is_file() and cfg.run.creature:
+        # the entry replays its copy of the creature (RunDir.world): its config names the file only,
+        # not the folder of the machine the study ran on
+        text = (tmp / "config.toml").read_text()
+        (tmp / "config.toml").write_text(text.replace(f"creature = {json.dumps(cfg.run.creature)}",
+                                                      f"creature = {json.dumps(Path(cfg.run.creature).name)}"))
     prov = {"name": name, "study": study.name, "behaviour": study.behaviour, "stage": study.last_stage.name,
             "seed": seed, "commit": report["commit"], "fitness": best["fitness"], "generation": best["generation"],
             "scenario": cfg.run.scenario if not cfg.run.scenario.endswith(".toml") else Path(cfg.run.scenario).name,

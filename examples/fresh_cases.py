@@ -57,7 +57,7 @@ def main() -> int:
         tests = fresh_tests(a.cases, study)
         rows = measure_study(study, Path(folder), tests)
         n = len(rows)
-        print(f"{name}: {n} seeds measured")
+        print(f"{study.name}: {n} seeds measured")
         every = sum(all(r[t.name]["passes"] for t in tests) for r in rows.values())
         print(f"  every fresh bar: {every} of {n} seeds")
         for t in tests:
@@ -65,7 +65,7 @@ def main() -> int:
                 held = sum(b.holds(r[t.name]["metrics"].get(b.metric)) for r in rows.values())
                 vals = sorted(r[t.name]["metrics"].get(b.metric, math.nan) for r in rows.values())
                 print(f"  {t.name}: {b.text()}: {held} of {n}   (per seed {', '.join(f'{v:.1f}' for v in vals)})")
-        report[name] = {"seeds": n, "passed": every,
+        report[study.name] = {"seeds": n, "passed": every,
                         "per_seed": {str(s): {k: {"metrics": v["metrics"], "passes": v["passes"], "rows": v["rows"]}
                                               for k, v in r.items()} for s, r in rows.items()}}
     if a.json:

@@ -314,6 +314,25 @@ def test_validation_chooses_the_final_genome_among_the_checks(tmp_path):
     md = (docs / "validated.md").read_text()
     assert "Choice of the final genome on validation cases" in md
     assert f"| 5 | {best['generation']} |" in md
+    # a second held-out set, after the runs (examples/fresh_cases.py): the chosen genome's figures
+    fresh = tmp_path / "fresh.toml"
+    fresh.write_text(VALIDATED[VALIDATED.index("[[tests]]"):].replace('"pursuit"', '"pursuit-fresh"')
+                     .replace("[60.0, -120.0]", "[40.0, -100.0]"))
+    root = Path(__file__).parents[2]
+    script = root / "examples" / "fresh_cases.py"
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(x for x in (str(root), os.environ.get("PYTHONPATH")) if x)}
+    r = subprocess.run([sys.executable, str(script), str(fresh), "--run", f"{p}={out}", "--json", str(tmp_path / "f.json")],
+                       capture_output=True, text=True, timeout=300, env=env)
+    assert r.returncode == 0, r.stderr
+    got = json.loads((tmp_path / "f.json").read_text())["validated"]
+    fresh_test = spec._tests(__import__("tomllib").loads(fresh.read_text())["tests"], "fresh", tmp_path, "tests")[0]
+    assert got["per_seed"]["5"]["pursuit-fresh"]["metrics"] == measure.measure(fresh_test, last, "selected")["metrics"]
+    assert "1 seeds measured" in r.stdout
+    # a case the study already tests (or validates on) is refused, in one line
+    fresh.write_text(fresh.read_text().replace("[40.0, -100.0]", "[40.0, -120.0]"))
+    r = subprocess.run([sys.executable, str(script), str(fresh), "--run", f"{p}={out}"],
+                       capture_output=True, text=True, timeout=300, env=env)
+    assert r.returncode == 2 and "shares bearing(s) -120" in r.stderr and len(r.stderr.strip().splitlines()) == 1
 
 
 @pytest.mark.parametrize("arm", [n for n in spec.names() if spec.load(n).arm_of])

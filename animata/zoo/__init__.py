@@ -118,12 +118,17 @@ def add(name: str, study, out: Path, report: dict, seed: int | None = None, forc
             shutil.copyfile(src / f, tmp / f)
     if chosen != "best":  # the entry's best.json is the genome the held-out figures are of
         shutil.copyfile(src / f"{chosen}.json", tmp / "best.json")
-    if (tmp / "creature.xml").is_file() and cfg.run.creature:
-        # the entry replays its copy of the creature (RunDir.world): its config names the file only,
-        # not the folder of the machine the study ran on
-        text = (tmp / "config.toml").read_text()
-        (tmp / "config.toml").write_text(text.replace(f"creature = {json.dumps(cfg.run.creature)}",
-                                                      f"creature = {json.dumps(Path(cfg.run.creature).name)}"))
+    # the entry replays its copies of the creature and scenario (RunDir.world): its files name them by
+    # their file alone, not by the folder of the machine the study ran on
+    for f, key, value in (("config.toml", "creature", cfg.run.creature), ("config.toml", "scenario", cfg.run.scenario),
+                          ("best.json", "scenario", cfg.run.scenario)):
+        if value and Path(value).is_absolute():
+            short = Path(value).name if key == "creature" else Path(value).stem
+            sep = " = " if f.endswith(".toml") else ": "
+            text = (tmp / f).read_text()
+            (tmp / f).write_text(text.replace(f'"{key}"{sep}{json.dumps(value)}' if sep == ": " else
+                                              f"{key}{sep}{json.dumps(value)}", (f'"{key}"' if sep == ": " else key)
+                                              + sep + json.dumps(short)))
     prov = {"name": name, "study": study.name, "behaviour": study.behaviour, "stage": study.last_stage.name,
             "seed": seed, "commit": report["commit"], "fitness": best["fitness"], "generation": best["generation"],
             "scenario": cfg.run.scenario if not cfg.run.scenario.endswith(".toml") else Path(cfg.run.scenario).name,

@@ -25,7 +25,7 @@ pytestmark = [pytest.mark.warp, pytest.mark.xdist_group("warp")]
 ROOT = Path(__file__).resolve().parents[2]
 ROOT_TOL_M = 5e-3
 V_RTOL = 0.05
-SCENARIOS = ("ground", "water", "obstacle", "obstacle-course", "swarm", "shore")
+SCENARIOS = ("ground", "ground-flight", "water", "obstacle", "obstacle-course", "swarm", "shore")
 PRESETS = ("paper", "quick", "literal", "paper-literal")
 
 

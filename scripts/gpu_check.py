@@ -21,7 +21,13 @@ import time
 from pathlib import Path
 
 ANIMATA = [sys.executable, "-m", "animata"]
-SCENARIOS = ("ground", "water", "obstacle", "obstacle-course", "swarm", "shore")
+
+def _scenarios() -> list[str]:
+    """Every built-in scenario, as `animata scenarios` lists them."""
+    from animata.world.scenario import builtin_names
+    return list(builtin_names())
+
+
 TINY_STUDY = """
 name = "gpu-tiny"
 behaviour = "the ground study's pursuit test at a tiny size, on the Warp engine"
@@ -68,7 +74,7 @@ def main(argv=None) -> int:
     summary["bench"] = {"rc": rc, "wall_s": secs, "result": json.loads(text) if rc == 0 else None}
     # 2. agreement on every built-in scenario
     agree = {}
-    for sc in SCENARIOS:
+    for sc in _scenarios():
         rc, text, secs = _run([*ANIMATA, "bench", "--engine", "warp", "--device", args.device, "--scenario", sc,
                                "--population", "2" if tiny else "16", "--steps", "10" if tiny else "300", "--repeat", "1",
                                "--scaling", "2" if tiny else "16", "--scaling-steps", "5", "--json"], timeout=1800)

@@ -362,3 +362,22 @@ def test_no_stage_trains_on_a_test_or_validation_bearing(name):
         sc = scenario_mod.load(st.scenario)
         trained = {(float(p.yaw_deg), float(p.lights[0].brightness) > 0) for p in sc.patterns if p.lights}
         assert not trained & cases, (st.name, trained & cases)
+
+
+@pytest.mark.parametrize("name", [n for n in spec.names()
+                                  if any(st.init_from.startswith("zoo:") for st in spec.load(n).stages)])
+def test_a_stage_that_starts_from_a_zoo_entry_has_its_controller(name):
+    """--init-from zoo:NAME takes the entry's genome only: the stage's controller must have as many
+    genes, or the run is refused before its first generation."""
+    import tomllib
+    from animata import zoo
+    from animata.control.controller import layout_for
+    from animata.world.load import load_world
+    for st in spec.load(name).stages:
+        if not st.init_from.startswith("zoo:"):
+            continue
+        cfg = runner.stage_config(spec.load(name), st, 0)
+        genome = json.loads((zoo.resolve(st.init_from) / "best.json").read_text())["genome"]
+        entry = tomllib.loads((zoo.resolve(st.init_from) / "config.toml").read_text())
+        assert layout_for(load_world(cfg), cfg).n_genes == len(genome), (name, st.name)
+        assert cfg.cpg.steering == entry["cpg"].get("steering", 0.0)

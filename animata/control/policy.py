@@ -94,7 +94,7 @@ class Policy:
         self.reads_body = self.layout.medium and cfg.sensors.medium_sensing == "body"
         self.last_outputs: np.ndarray | None = None  # the ANN outputs of the last act()
         # cpg.steering: each optical sensor's side (+1 left, -1 right, 0 midline) and the synapses' gain
-        self.side = np.asarray(world.creature.sensor_side or [0.0] * world.n_sensors, dtype=np.float64)
+        self.side = np.asarray(world.creature.sensor_side, dtype=np.float64)
         self.steering = cfg.cpg.steering
         tau = cfg.cpg.steering_memory  # the eyes' last difference D, per row, and its fade per period
         self.fade = float(np.exp(-world.dt / tau)) if tau > 0 else None

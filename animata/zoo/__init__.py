@@ -12,7 +12,10 @@ from __future__ import annotations
 import json
 import math
 import shutil
+import tomllib
 from pathlib import Path
+
+import tomli_w
 
 from animata.errors import UserError
 
@@ -120,15 +123,16 @@ def add(name: str, study, out: Path, report: dict, seed: int | None = None, forc
         shutil.copyfile(src / f"{chosen}.json", tmp / "best.json")
     # the entry replays its copies of the creature and scenario (RunDir.world): its files name them by
     # their file alone, not by the folder of the machine the study ran on
-    for f, key, value in (("config.toml", "creature", cfg.run.creature), ("config.toml", "scenario", cfg.run.scenario),
-                          ("best.json", "scenario", cfg.run.scenario)):
+    conf = tomllib.loads((tmp / "config.toml").read_text())
+    record = json.loads((tmp / "best.json").read_text())
+    for key, short in (("creature", lambda p: p.name), ("scenario", lambda p: p.stem)):
+        value = conf["run"].get(key)
         if value and Path(value).is_absolute():
-            short = Path(value).name if key == "creature" else Path(value).stem
-            sep = " = " if f.endswith(".toml") else ": "
-            text = (tmp / f).read_text()
-            (tmp / f).write_text(text.replace(f'"{key}"{sep}{json.dumps(value)}' if sep == ": " else
-                                              f"{key}{sep}{json.dumps(value)}", (f'"{key}"' if sep == ": " else key)
-                                              + sep + json.dumps(short)))
+            conf["run"][key] = short(Path(value))
+            if record.get(key) == value:
+                record[key] = conf["run"][key]
+    (tmp / "config.toml").write_text(tomli_w.dumps(conf))
+    (tmp / "best.json").write_text(json.dumps(record))
     prov = {"name": name, "study": study.name, "behaviour": study.behaviour, "stage": study.last_stage.name,
             "seed": seed, "commit": report["commit"], "fitness": best["fitness"], "generation": best["generation"],
             "scenario": cfg.run.scenario if not cfg.run.scenario.endswith(".toml") else Path(cfg.run.scenario).name,

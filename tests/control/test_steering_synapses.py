@@ -76,21 +76,27 @@ def test_steering_synapses_turn_a_walker_to_a_light_on_either_side_and_from_a_ne
     assert np.allclose(r["root"][1, 0], r["root"][0, 0], rtol=0, atol=1e-12), "the straight walker is blind anyway"
 
 
+def _policy(rows: int, seed: int, **sections):
+    """A Policy of `rows` rows running one random genome, its controller, and an upright reading
+    with nothing seen and still joints to feed it."""
+    from animata.control.policy import Policy
+    cfg = cfg_for("ground", **sections)
+    world = load_world(cfg)
+    policy = Policy(world, cfg, rows)
+    genome = np.random.default_rng(seed).uniform(-1, 1, (1, layout_for(world, cfg).n_genes))
+    weights, synapses = policy.controllers(genome, np.zeros(rows, dtype=np.int64))
+    policy.reset()
+    reading = np.zeros((rows, world.n_sensors, 3))
+    reading[..., 1] = 1.0  # upright
+    return policy, weights, synapses, reading, np.zeros((rows, world.n_dof))
+
+
 @pytest.mark.parametrize("light_input", [True, False])
 def test_without_light_input_only_the_synapses_see(light_input):
     """ann.light_input = false: the ANN's outputs do not depend on S_L, and the torques still do
     (through the steering synapses)."""
-    from animata.control.policy import Policy
-    cfg = cfg_for("ground", cpg={"steering": 1.0}, ann={"light_input": light_input})
-    world = load_world(cfg)
-    policy = Policy(world, cfg, 2)
-    genome = np.random.default_rng(1).uniform(-1, 1, (1, layout_for(world, cfg).n_genes))
-    weights, synapses = policy.controllers(genome, np.zeros(2, dtype=np.int64))
-    policy.reset()
-    reading = np.zeros((2, world.n_sensors, 3))
-    reading[..., 1] = 1.0  # upright
+    policy, weights, synapses, reading, still = _policy(2, 1, cpg={"steering": 1.0}, ann={"light_input": light_input})
     reading[0, :, 0], reading[1, :, 0] = [0.9, 0.2], [0.2, 0.9]  # a light to the left, then to the right
-    still = np.zeros((2, world.n_dof))
     torque = policy.act(weights, synapses, reading, still, still)
     out = policy.last_outputs
     assert np.abs(torque[0] - torque[1]).max() > 0.01, "the eyes turn the joints either way"
@@ -117,18 +123,10 @@ def test_the_memory_holds_the_last_difference_while_nothing_is_seen_and_fades():
 def test_the_policy_remembers_a_light_that_left_the_view_for_its_time_constant():
     """Through Policy.act: 10 periods of a light to the left, then 60 of nothing seen; the torques
     of the policy with memory differ from those of the one without while the memory lasts."""
-    from animata.control.policy import Policy
     torques, lasts = {}, {}
     for tau in (0.0, 0.5):
-        cfg = cfg_for("ground", cpg={"steering": 1.0, "steering_memory": tau}, ann={"light_input": False})
-        world = load_world(cfg)
-        policy = Policy(world, cfg, 1)
-        genome = np.random.default_rng(2).uniform(-1, 1, (1, layout_for(world, cfg).n_genes))
-        weights, synapses = policy.controllers(genome, np.zeros(1, dtype=np.int64))
-        policy.reset()
-        reading = np.zeros((1, world.n_sensors, 3))
-        reading[..., 1] = 1.0
-        still = np.zeros((1, world.n_dof))
+        policy, weights, synapses, reading, still = _policy(1, 2, cpg={"steering": 1.0, "steering_memory": tau},
+                                                            ann={"light_input": False})
         out, last = [], []
         for t in range(70):
             reading[0, :, 0] = [0.9, 0.3] if t < 10 else [0.0, 0.0]

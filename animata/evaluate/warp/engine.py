@@ -151,7 +151,7 @@ class WarpSimulator:
         self.medium = wp.zeros(rows, dtype=f32)
         # cpg.steering: the steering synapses' first gene (-1: none) and each sensor's side
         self.steer0 = lay.n_genes - lay.n_dof if lay.steering else -1
-        self.side = wp.array(np.asarray(world.creature.sensor_side or [0.0] * world.n_sensors, dtype=np.float32))
+        self.side = wp.array(np.asarray(world.creature.sensor_side, dtype=np.float32))
         tau = cfg.cpg.steering_memory  # cpg.steering_memory: each row's last D and its fade per period
         self.fade = float(np.exp(-world.dt / tau)) if tau > 0 else 0.0
         self.last_d = wp.zeros(rows, dtype=f32)
